@@ -1,0 +1,138 @@
+"""The task's configuration: frozen dataclasses, so an override makes a new config and never leaks.
+
+`default_config()` returns the paper's setup. Every constant that the paper leaves open is a field
+here, with the choice made and why. `override(config, {"reward.dist_scale": 10})` changes fields by
+dotted name (the command line uses it too).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from typing import Any, Mapping
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig:
+    """The paper's two-phase dense reward (Section IV-C). Weights multiply each named term."""
+
+    # r_dist = 1 - tanh(dist_scale * d). The paper writes no scale (so 1); robosuite's Lift uses 10.
+    dist_scale: float = 1.0
+    # r_vel = 1 - tanh(|v_ee| / vel_divisor) within vel_radius of the object, v_ee the grip site's
+    # 6-D (linear, angular) velocity; the paper divides by N_dim = 6.
+    vel_divisor: float = 6.0
+    vel_radius: float = 0.08
+    # The lifting phase holds while the grip site is within lift_radius of the object.
+    lift_radius: float = 0.025
+    # Reaching phase: 0.6 r_dist + 0.3 r_vel + 0.1 r_grip(open)
+    reach_dist: float = 0.6
+    reach_vel: float = 0.3
+    reach_grip: float = 0.1
+    # Lifting phase: r_dist + r_vel + w_grip r_grip(close) + r_grasp + r_success.
+    lift_dist: float = 1.0
+    lift_vel: float = 1.0
+    lift_grip: float = 1.0  # w_grip: not given in the paper; 1 like the other unweighted terms
+    grasp: float = 0.5  # both fingers touch the object
+    success: float = 2.0  # object higher than its start by lift_height
+    lift_height: float = 0.1
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    """The lift task: scene, control, episode, reward, start-state randomisation."""
+
+    object: str = "cube"  # one of mjx_grasp.scene.OBJECTS
+    object_xml: str | None = None  # a user's own object (a body with a free joint); wins over object
+    sim_dt: float = 0.002  # 500 Hz physics, the robot controller's rate
+    ctrl_dt: float = 0.004  # 250 Hz policy: 2 physics steps per policy step
+    episode_length: int = 600  # policy steps
+    kv: tuple[float, ...] = (8.0, 7.0, 6.0, 4.0, 2.0, 0.5, 0.1)  # tau = Kv (qdot_d - qdot)
+    # Action -> desired joint velocity: a * velocity_fraction * datasheet limit. Half the limit keeps
+    # the commanded motion well inside what the real robot's controller accepts.
+    velocity_fraction: float = 0.5
+    reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
+    # Start-state randomisation, off by default (the paper resets to one fixed configuration).
+    joint_noise: float = 0.0  # uniform, up to this fraction of each joint's range, each way
+    object_xy_range: tuple[float, float] = (0.0, 0.0)  # uniform +- metres in x and y
+    object_yaw_range: float = 0.0  # uniform +- radians about z
+    object_offset: tuple[float, float] = (0.0, 0.0)  # a fixed shift of the start (Table II)
+
+    @property
+    def n_substeps(self) -> int:
+        return int(round(self.ctrl_dt / self.sim_dt))
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+
+def default_config() -> TaskConfig:
+    """The paper's task: fixed start, nominal cube, 600-step episodes, 2 substeps."""
+    return TaskConfig()
+
+
+def _coerce(value: Any, annotation: Any, name: str) -> Any:
+    """Convert a value (e.g. a string from the command line) to a field's declared type."""
+    if isinstance(annotation, str):
+        annotation = eval(annotation, vars(typing), {})  # "float", "tuple[float, ...]", ...
+    origin = typing.get_origin(annotation)
+    if origin is typing.Union or str(origin) == "<class 'types.UnionType'>":
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
+            return None
+        return _coerce(value, args[0], name)
+    if origin is tuple:
+        if isinstance(value, str):
+            value = json.loads(value) if value.strip().startswith("[") else value.split(",")
+        args = typing.get_args(annotation)
+        item = args[0] if args else float
+        return tuple(_coerce(v, item, name) for v in value)
+    if annotation is bool:
+        if isinstance(value, str):
+            if value.lower() in ("1", "true", "yes"):
+                return True
+            if value.lower() in ("0", "false", "no"):
+                return False
+            raise ValueError(f"{name}: expected true or false, got {value!r}")
+        return bool(value)
+    if annotation in (int, float, str):
+        try:
+            return annotation(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: expected {annotation.__name__}, got {value!r}") from None
+    return value
+
+
+def override(config: Any, changes: Mapping[str, Any], _prefix: str = "") -> Any:
+    """A copy of a frozen config dataclass with fields changed by dotted name.
+
+    Raises ValueError (one line) for an unknown field or a value of the wrong type.
+    """
+    for dotted, value in changes.items():
+        head, _, rest = dotted.partition(".")
+        fields = {f.name: f for f in dataclasses.fields(config)}
+        if head not in fields:
+            raise ValueError(
+                f"unknown config field {_prefix + dotted!r} (known: {', '.join(fields)})"
+            )
+        current = getattr(config, head)
+        if rest:
+            if not dataclasses.is_dataclass(current):
+                raise ValueError(f"config field {head!r} has no sub-field {rest!r}")
+            new = override(current, {rest: value}, f"{_prefix}{head}.")
+        elif dataclasses.is_dataclass(current):
+            if not isinstance(value, Mapping):
+                raise ValueError(f"config field {head!r} takes a mapping of its fields")
+            new = override(current, value, f"{_prefix}{head}.")
+        else:
+            new = _coerce(value, fields[head].type, _prefix + dotted)
+        config = dataclasses.replace(config, **{head: new})
+    return config
+
+
+def from_dict(cls: type, data: Mapping[str, Any]) -> Any:
+    """Rebuild a config dataclass from `to_dict()` output (e.g. a saved run's config.json)."""
+    return override(cls(), data)

@@ -1,0 +1,129 @@
+"""PandaLift: the lift task as a Brax Env over mujoco-mjx.
+
+Pure `reset(rng) -> State` and `step(state, action) -> State`; batching, episode limits and
+auto-reset come from Brax's wrappers. The task's rules live in task.py and are shared with the
+CPU twin (replay.py).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from mjx_grasp import xla
+
+xla.configure_for_cpu()
+
+import jax  # noqa: E402  (after the XLA flags are set)
+import jax.numpy as jp  # noqa: E402
+from brax.envs.base import Env, State  # noqa: E402
+from mujoco import mjx  # noqa: E402
+
+from mjx_grasp import scene, task  # noqa: E402
+from mjx_grasp.config import TaskConfig, default_config, override
+
+
+class PandaLift(Env):
+    """Reach, grasp and lift an object with a Franka Panda (the paper's task) in MJX.
+
+    Args:
+      config: a TaskConfig (default: `default_config()`).
+      overrides: dotted-name changes applied on top, e.g. `{"reward.dist_scale": 10}`; they make
+        a new config for this instance only.
+    """
+
+    def __init__(self, config: TaskConfig | None = None, overrides: Mapping[str, Any] | None = None):
+        config = config if config is not None else default_config()
+        self.config = override(config, overrides or {})
+        self.mj_model = scene.load_model(self.config.object, self.config.object_xml, self.config.sim_dt)
+        self.ids = scene.SceneIds.from_model(self.mj_model)
+        self.rules = task.TaskRules(self.config, self.ids)
+        self.mjx_model = mjx.put_model(self.mj_model)
+
+    @property
+    def observation_size(self) -> int:
+        return task.OBSERVATION_SIZE
+
+    @property
+    def action_size(self) -> int:
+        return task.ACTION_SIZE
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    @property
+    def dt(self) -> float:
+        return self.config.ctrl_dt
+
+    def reset_data(self, qpos: jax.Array) -> mjx.Data:
+        """MJX data at rest in configuration `qpos`, episode memory initialised, kinematics done."""
+        data = mjx.make_data(self.mjx_model)
+        start_z = qpos[self.ids.object_qpos_adr + 2]
+        data = data.replace(
+            qpos=qpos,
+            ctrl=jp.asarray(self.ids.home_ctrl, dtype=jp.float32),
+            userdata=self.rules.initial_userdata(start_z, jp),
+        )
+        return mjx.forward(self.mjx_model, data)
+
+    def reset(self, rng: jax.Array) -> State:
+        k_joint, k_obj, k_yaw = jax.random.split(rng, 3)
+        qpos = self.rules.initial_qpos(
+            jax.random.uniform(k_joint, (7,), minval=-1.0, maxval=1.0),
+            jax.random.uniform(k_obj, (2,), minval=-1.0, maxval=1.0),
+            jax.random.uniform(k_yaw, (), minval=-1.0, maxval=1.0),
+            jp,
+        )
+        data = self.reset_data(qpos)
+        metrics = {f"reward/{k}": jp.zeros(()) for k in task.REWARD_TERMS}
+        metrics.update(success=jp.zeros(()), success_delta=jp.zeros(()), lifting=jp.zeros(()),
+                       grasped=jp.zeros(()))
+        return State(
+            pipeline_state=data,
+            obs=self.rules.observation(data, jp),
+            reward=jp.zeros(()),
+            done=jp.zeros(()),
+            metrics=metrics,
+            info={},
+        )
+
+    def physics_step(self, data: mjx.Data, action: jax.Array) -> mjx.Data:
+        """n_substeps physics steps under the interpolated velocity targets and the Kv law."""
+        prev_action = data.userdata[scene.USERDATA_PREV_ACTION]
+
+        def substep(d, k):
+            ctrl = self.rules.ctrl(d, action, prev_action, k, jp)
+            return mjx.step(self.mjx_model, d.replace(ctrl=ctrl)), None
+
+        data, _ = jax.lax.scan(
+            substep, data, jp.arange(1, self.rules.n_substeps + 1, dtype=jp.float32)
+        )
+        return data
+
+    def step(self, state: State, action: jax.Array) -> State:
+        action = jp.clip(action, -1.0, 1.0)
+        data = self.physics_step(state.pipeline_state, action)
+        terms, flags = self.rules.reward_terms(data, action, jp)
+        reward = self.rules.reward(terms, jp)
+        success = self.rules.success(data, jp)
+        prev_success = data.userdata[scene.USERDATA_PREV_SUCCESS]
+        done = self.rules.terminated(data, jp)
+        data = data.replace(userdata=self.rules.next_userdata(data.userdata, action, success, jp))
+        obs = self.rules.observation(data, jp)
+
+        def finite(x):
+            return jp.where(jp.isfinite(x), x, 0.0).astype(jp.float32)
+
+        metrics = {f"reward/{k}": finite(v) for k, v in terms.items()}
+        metrics.update(
+            success=success.astype(jp.float32),
+            # Summed over an episode this telescopes to the success flag at its last step, which is
+            # what an evaluation's "episode ended in success" needs (Brax sums metrics per episode).
+            success_delta=success.astype(jp.float32) - prev_success,
+            lifting=flags["lifting"].astype(jp.float32),
+            grasped=flags["grasped"].astype(jp.float32),
+        )
+        return state.replace(
+            pipeline_state=data, obs=obs, reward=reward, done=done.astype(jp.float32),
+            metrics=metrics,
+        )

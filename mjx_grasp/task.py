@@ -1,0 +1,226 @@
+"""The rules of the lift task, written once for both simulators.
+
+Every method takes `xp`, the array module (`jax.numpy` for the MJX env, `numpy` for the CPU twin),
+and reads a simulator state through the field names that `mjx.Data` and `mujoco.MjData` share
+(qpos, qvel, xpos, xquat, site_xpos, sensordata, userdata). Nothing here may branch on data values
+in Python, so everything traces under jit.
+
+Observation layout (46 numbers), the one place it is defined: see OBSERVATION_LAYOUT.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mjx_grasp import scene
+from mjx_grasp.config import TaskConfig
+
+#: (name, size) in order. 36 proprioceptive numbers, then 10 about the object.
+OBSERVATION_LAYOUT = (
+    ("joint_cos", 7),  # cos of joint1..joint7 angles
+    ("joint_sin", 7),  # sin of the same
+    ("joint_vel", 7),  # rad/s
+    ("grip_pos", 3),  # grip site (tool centre point), world frame, m
+    ("grip_quat", 4),  # hand orientation, world frame, (w, x, y, z)
+    ("finger_pos", 2),  # finger openings, m
+    ("finger_vel", 2),  # m/s
+    ("grip_linvel", 3),  # grip site linear velocity, world frame, m/s
+    ("prev_grip_action", 1),  # the gripper command last applied (the 8th action)
+    ("object_pos", 3),  # object body origin, world frame, m
+    ("object_quat", 4),  # object orientation (w, x, y, z)
+    ("object_to_grip", 3),  # object_pos - grip_pos
+)
+OBSERVATION_VERSION = "panda_lift_obs_v1"
+OBSERVATION_SIZE = sum(n for _, n in OBSERVATION_LAYOUT)
+ACTION_SIZE = 8  # 7 joint velocities, 1 gripper (negative opens)
+#: The policy action that means "stand still, gripper open": the start of the first interpolation.
+REST_ACTION = np.array([0.0] * 7 + [-1.0])
+REWARD_TERMS = ("dist", "vel", "grip", "grasp", "success")
+
+
+def observation_slices() -> dict[str, slice]:
+    """Where each named part of the observation lies."""
+    out, start = {}, 0
+    for name, size in OBSERVATION_LAYOUT:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+class TaskRules:
+    """Action mapping, control law, observation, reward, success and termination of PandaLift."""
+
+    def __init__(self, config: TaskConfig, ids: scene.SceneIds):
+        if len(config.kv) != 7:
+            raise ValueError(f"kv needs 7 gains, got {len(config.kv)}")
+        if config.n_substeps < 1 or abs(config.n_substeps * config.sim_dt - config.ctrl_dt) > 1e-9:
+            raise ValueError("ctrl_dt must be a whole multiple of sim_dt")
+        # The ctrl vector is assembled as [7 arm torques, finger target]: check the model agrees.
+        if not (np.array_equal(ids.arm_ctrl_adr, np.arange(7)) and ids.finger_ctrl_adr == 7):
+            raise ValueError("actuators must be joint1..joint7 then fingers")
+        self.config = config
+        self.ids = ids
+        self.n_substeps = config.n_substeps
+        self.kv = np.asarray(config.kv, dtype=np.float32)
+        self.torque_limits = ids.torque_limits.astype(np.float32)
+        self.velocity_scale = (ids.joint_velocity_limits * config.velocity_fraction).astype(np.float32)
+        jr = ids.joint_range
+        self.joint_low, self.joint_high = jr[:, 0].astype(np.float32), jr[:, 1].astype(np.float32)
+
+    # ---- action -> control ------------------------------------------------------------------
+    def interpolated_action(self, action, prev_action, substep):
+        """Linear interpolation from the previous to the new action; substep runs 1..n_substeps,
+        so the last substep applies the new action exactly."""
+        frac = substep / self.n_substeps
+        return prev_action + (action - prev_action) * frac
+
+    def joint_velocity_target(self, action):
+        """(..., 8) actions in [-1, 1] -> (..., 7) desired joint velocities, rad/s."""
+        return action[..., :7] * self.velocity_scale
+
+    @staticmethod
+    def finger_target(action):
+        """Gripper action in [-1, 1] -> finger opening, m: -1 fully open (0.04), +1 closed (0)."""
+        return scene.FINGER_OPEN * (1.0 - action[..., 7]) * 0.5
+
+    def arm_torque(self, qvel_desired, qvel, xp):
+        """tau = Kv (qdot_d - qdot), clipped to the datasheet torque limits. Gravity is compensated
+        separately (body gravcomp in the MJCF), as the Panda's own controller does."""
+        return xp.clip(self.kv * (qvel_desired - qvel), -self.torque_limits, self.torque_limits)
+
+    def ctrl(self, data, action, prev_action, substep, xp):
+        """The actuator controls for one physics substep: [7 torques, finger opening]."""
+        a = self.interpolated_action(action, prev_action, substep)
+        qvel = data.qvel[self.ids.arm_dof_adr]
+        tau = self.arm_torque(self.joint_velocity_target(a), qvel, xp)
+        return xp.concatenate([tau, self.finger_target(a)[None]]).astype(xp.float32)
+
+    # ---- reset -------------------------------------------------------------------------------
+    def initial_qpos(self, joint_u, object_u, yaw_u, xp):
+        """The start configuration from uniform draws in [-1, 1]: joint_u (7,), object_u (2,),
+        yaw_u (). With the default config (no noise) it is the keyframe "home"."""
+        cfg, ids = self.config, self.ids
+        qpos = xp.asarray(ids.home_qpos, dtype=xp.float32)
+        arm = qpos[ids.arm_qpos_adr] + joint_u * cfg.joint_noise * (self.joint_high - self.joint_low)
+        arm = xp.clip(arm, self.joint_low, self.joint_high)
+        o = ids.object_qpos_adr
+        xy = qpos[o : o + 2] + xp.asarray(cfg.object_offset, dtype=xp.float32)
+        xy = xy + object_u * xp.asarray(cfg.object_xy_range, dtype=xp.float32)
+        half_yaw = 0.5 * yaw_u * cfg.object_yaw_range
+        quat = xp.stack([xp.cos(half_yaw), 0.0 * half_yaw, 0.0 * half_yaw, xp.sin(half_yaw)])
+        # Rotate the object's own resting orientation (from its file) about the world z axis.
+        quat = quat_mul(quat, qpos[o + 3 : o + 7], xp)
+        parts = [qpos[: ids.arm_qpos_adr[0]], arm, qpos[ids.arm_qpos_adr[-1] + 1 : o], xy,
+                 qpos[o + 2 : o + 3], quat, qpos[o + 7 :]]
+        return xp.concatenate(parts).astype(xp.float32)
+
+    def initial_userdata(self, object_start_z, xp):
+        """Episode memory at reset: previous action = rest, object start height, no success."""
+        return xp.concatenate([
+            xp.asarray(REST_ACTION, dtype=xp.float32),
+            xp.reshape(object_start_z, (1,)).astype(xp.float32),
+            xp.zeros(scene.NUSERDATA - 9, dtype=xp.float32),
+        ])
+
+    def next_userdata(self, userdata, action, success, xp):
+        """Episode memory after a policy step."""
+        return xp.concatenate([
+            action.astype(xp.float32),
+            userdata[scene.USERDATA_OBJECT_START_Z : scene.USERDATA_OBJECT_START_Z + 1],
+            xp.reshape(success, (1,)).astype(xp.float32),
+            userdata[scene.USERDATA_PREV_SUCCESS + 1 :],
+        ])
+
+    # ---- reading the state -------------------------------------------------------------------
+    def grip_pos(self, data):
+        return data.site_xpos[self.ids.grip_site]
+
+    def object_pos(self, data):
+        return data.xpos[self.ids.object_body]
+
+    def grip_velocity(self, data, xp):
+        """(6,) grip site velocity, linear then angular, world frame."""
+        sd = data.sensordata
+        return xp.concatenate([sd[self.ids.grip_linvel_adr], sd[self.ids.grip_angvel_adr]])
+
+    def finger_contacts(self, data, xp):
+        """(left touches object, right touches object) as booleans."""
+        sd = data.sensordata
+        return (xp.sum(sd[self.ids.left_contact_adr]) > 0, xp.sum(sd[self.ids.right_contact_adr]) > 0)
+
+    def observation(self, data, xp):
+        """The 46-number observation (OBSERVATION_LAYOUT). Non-finite entries become 0."""
+        ids = self.ids
+        q = data.qpos[ids.arm_qpos_adr]
+        grip = self.grip_pos(data)
+        obj = self.object_pos(data)
+        parts = [
+            xp.cos(q), xp.sin(q), data.qvel[ids.arm_dof_adr], grip, data.xquat[ids.hand_body],
+            data.qpos[ids.finger_qpos_adr], data.qvel[ids.finger_dof_adr],
+            data.sensordata[ids.grip_linvel_adr],
+            data.userdata[scene.USERDATA_PREV_ACTION][7:8],
+            obj, data.xquat[ids.object_body], obj - grip,
+        ]
+        obs = xp.concatenate(parts).astype(xp.float32)
+        return xp.where(xp.isfinite(obs), obs, 0.0)
+
+    # ---- reward, success, termination --------------------------------------------------------
+    def reward_terms(self, data, action, xp) -> dict[str, Any]:
+        """The paper's two-phase reward as named, weighted terms (their sum is the reward).
+
+        Also returns the indicators "lifting" (phase), "grasped" (both fingers touch) and "lifted".
+        """
+        r = self.config.reward
+        d = xp.linalg.norm(self.grip_pos(data) - self.object_pos(data))
+        r_dist = 1.0 - xp.tanh(r.dist_scale * d)
+        speed = xp.linalg.norm(self.grip_velocity(data, xp))
+        r_vel = xp.where(d < r.vel_radius, 1.0 - xp.tanh(speed / r.vel_divisor), 0.0)
+        a_g = action[7]
+        lifting = d < r.lift_radius
+        left, right = self.finger_contacts(data, xp)
+        grasped = left & right
+        start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
+        lifted = self.object_pos(data)[2] > start_z + r.lift_height
+        terms = {
+            "dist": xp.where(lifting, r.lift_dist, r.reach_dist) * r_dist,
+            "vel": xp.where(lifting, r.lift_vel, r.reach_vel) * r_vel,
+            "grip": xp.where(
+                lifting, r.lift_grip * xp.maximum(a_g, 0.0), r.reach_grip * xp.maximum(-a_g, 0.0)
+            ),
+            "grasp": xp.where(lifting & grasped, r.grasp, 0.0),
+            "success": xp.where(lifting & lifted, r.success, 0.0),
+        }
+        flags = {"lifting": lifting, "grasped": grasped, "lifted": lifted}
+        return terms, flags
+
+    def reward(self, terms, xp):
+        total = sum(terms[k] for k in REWARD_TERMS)
+        return xp.where(xp.isfinite(total), total, 0.0)
+
+    def success(self, data, xp):
+        """The object is held by both fingers at least lift_height above its start height."""
+        left, right = self.finger_contacts(data, xp)
+        start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
+        return left & right & (self.object_pos(data)[2] >= start_z + self.config.reward.lift_height)
+
+    def terminated(self, data, xp):
+        """End early on a non-finite state or when the object has left the table."""
+        bad = ~(xp.all(xp.isfinite(data.qpos)) & xp.all(xp.isfinite(data.qvel)))
+        x, y, z = self.object_pos(data)[0], self.object_pos(data)[1], self.object_pos(data)[2]
+        x0, x1, y0, y1 = scene.TABLE_EXTENT
+        off_table = (x < x0) | (x > x1) | (y < y0) | (y > y1) | (z < -0.05)
+        return bad | off_table
+
+
+def quat_mul(a, b, xp):
+    """Hamilton product of (w, x, y, z) quaternions."""
+    aw, ax, ay, az = a[0], a[1], a[2], a[3]
+    bw, bx, by, bz = b[0], b[1], b[2], b[3]
+    return xp.stack([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])

@@ -1,0 +1,42 @@
+"""XLA settings that MJX needs on a CPU.
+
+XLA's CPU fusion emitters make MJX's programs 100-200x slower to run and several times slower to
+compile (measured on this project's scene: see the README). `configure_for_cpu()` appends
+`--xla_cpu_use_fusion_emitters=false` to the user's XLA_FLAGS (never replacing them) when JAX will
+run on the CPU. XLA reads the variable when its first backend starts, so call this before the first
+JAX computation; importing mjx_grasp.env does.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+
+CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
+
+
+def gpu_likely() -> bool:
+    """Whether JAX will pick a GPU: asked for by JAX_PLATFORMS, or a CUDA device and plugin exist."""
+    platforms = os.environ.get("JAX_PLATFORMS", "").lower()
+    if platforms:
+        return platforms.split(",")[0].strip() in ("cuda", "gpu", "rocm")
+    if not glob.glob("/dev/nvidia[0-9]*"):
+        return False
+    import importlib.util
+
+    return any(
+        importlib.util.find_spec(name) is not None
+        for name in ("jax_cuda12_plugin", "jax_cuda13_plugin", "jax_plugins.xla_cuda12",
+                     "jax_plugins.xla_cuda13")
+    )
+
+
+def configure_for_cpu() -> bool:
+    """Add the CPU flag to XLA_FLAGS when running on CPU; True if the flag is in effect."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_use_fusion_emitters" in flags:  # the user decided
+        return CPU_FLAG in flags
+    if gpu_likely():
+        return False
+    os.environ["XLA_FLAGS"] = f"{flags} {CPU_FLAG}".strip()
+    return True

@@ -1,0 +1,27 @@
+"""Shared fixtures. MJX programs are compiled once per session: one env, a few jitted functions."""
+
+import os
+
+import pytest
+
+from mjx_grasp import xla
+
+# Before any JAX backend starts: MJX on CPU needs the fusion emitters off (see mjx_grasp/xla.py).
+xla.configure_for_cpu()
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+@pytest.fixture(scope="session")
+def mjx_env():
+    """The default PandaLift and its jitted, vmapped reset/step/reset_data (3 compiled programs)."""
+    import jax
+
+    from mjx_grasp.env import PandaLift
+
+    env = PandaLift()
+    return {
+        "env": env,
+        "reset": jax.jit(jax.vmap(env.reset)),
+        "step": jax.jit(jax.vmap(env.step)),
+        "reset_data": jax.jit(jax.vmap(env.reset_data)),
+    }

@@ -1,0 +1,112 @@
+"""The paper's two-phase reward on hand-built states, against values worked out by hand.
+
+States are set in the CPU twin (positions only, at rest); `rules.reward_terms` is the same code the
+MJX env runs. Grip site at the ready pose: (0.30689, 0, 0.48688).
+"""
+
+import numpy as np
+import pytest
+
+from mjx_grasp import replay
+
+TANH = np.tanh
+
+
+@pytest.fixture(scope="module")
+def twin():
+    return replay.CpuTwin()
+
+
+def _state(twin, offset, fingers=0.04, start_z=0.03, qvel=None):
+    """Home arm, the cube placed at grip site + offset, fingers at `fingers` each."""
+    ids = twin.ids
+    qpos = twin.ids.home_qpos.copy()
+    twin.set_state(qpos)
+    grip = twin.data.site_xpos[ids.grip_site].copy()
+    qpos[ids.object_qpos_adr : ids.object_qpos_adr + 3] = grip + np.asarray(offset)
+    qpos[ids.finger_qpos_adr] = fingers
+    twin.set_state(qpos, qvel)
+    userdata = np.array(twin.data.userdata)
+    userdata[8] = start_z
+    twin.data.userdata[:] = userdata
+    return twin.data
+
+
+def _reward(twin, data, grip_action):
+    action = np.array([0] * 7 + [grip_action], dtype=np.float32)
+    terms, flags = twin.rules.reward_terms(data, action, np)
+    return float(twin.rules.reward(terms, np)), terms, flags
+
+
+def test_reaching_far_away(twin):
+    # d = 0.3 > 8 cm: no velocity term; closing earns nothing while reaching.
+    r, terms, flags = _reward(twin, _state(twin, [0.3, 0, 0]), 0.5)
+    assert not flags["lifting"]
+    assert r == pytest.approx(0.6 * (1 - TANH(0.3)), abs=1e-6)  # 0.4252124
+    assert r == pytest.approx(0.4252124, abs=1e-6)
+
+
+def test_reaching_near_with_the_gripper_opening(twin):
+    # d = 0.05: 0.6 (1 - tanh 0.05) + 0.3 (1 - tanh 0) + 0.1 * |-0.5| = 0.9200250
+    r, terms, flags = _reward(twin, _state(twin, [0.05, 0, 0]), -0.5)
+    assert not flags["lifting"]
+    assert terms["grip"] == pytest.approx(0.05)
+    assert r == pytest.approx(0.9200250, abs=1e-6)
+
+
+def test_velocity_term_uses_the_six_d_grip_site_speed(twin):
+    # Joint 7 at 1 rad/s: the grip site lies on its axis, so |v_ee| = |omega| = 1 rad/s.
+    qvel = np.zeros(twin.model.nv)
+    qvel[6] = 1.0
+    data = _state(twin, [0.05, 0, 0], qvel=qvel)
+    _, terms, _ = _reward(twin, data, 0.0)
+    assert terms["vel"] == pytest.approx(0.3 * (1 - TANH(1 / 6)), abs=1e-5)  # 0.2504579
+
+
+def test_lifting_phase_rewards_closing(twin):
+    # d = 0.02 < 2.5 cm, fingers wide open (no contact), cube at its start height:
+    # (1 - tanh 0.02) + 1 + 1 * 0.5 = 2.4800027
+    r, terms, flags = _reward(twin, _state(twin, [0.02, 0, 0], start_z=0.48688), 0.5)
+    assert flags["lifting"] and not flags["grasped"]
+    assert terms["grasp"] == 0 and terms["success"] == 0
+    assert r == pytest.approx(2.4800027, abs=1e-6)
+    # Opening now earns nothing.
+    r_open, _, _ = _reward(twin, _state(twin, [0.02, 0, 0], start_z=0.48688), -0.5)
+    assert r_open == pytest.approx(1.9800027, abs=1e-6)
+
+
+def test_grasp_when_both_fingers_touch(twin):
+    # Cube centred between the pads, each finger at 2.9 cm: both pads press the 6 cm cube.
+    # The cube is put back at its start height, so it is grasped but not lifted:
+    # 1 + 1 + 1 * 1 + 0.5 = 3.5
+    data = _state(twin, [0, 0, 0], fingers=0.029, start_z=0.48688)
+    r, terms, flags = _reward(twin, data, 1.0)
+    assert flags["grasped"] and not flags["lifted"]
+    assert r == pytest.approx(3.5, abs=1e-5)
+    assert not twin.rules.success(data, np)
+
+
+def test_success_when_held_ten_centimetres_above_the_start(twin):
+    # Same grasp, start height 0.03 m, now 0.487 m: 1 + 1 + 1 + 0.5 + 2 = 5.5
+    data = _state(twin, [0, 0, 0], fingers=0.029, start_z=0.03)
+    r, terms, flags = _reward(twin, data, 1.0)
+    assert flags["grasped"] and flags["lifted"]
+    assert terms["success"] == pytest.approx(2.0)
+    assert r == pytest.approx(5.5, abs=1e-5)
+    assert twin.rules.success(data, np)
+
+
+def test_lifted_without_a_grasp_is_not_success(twin):
+    # The cube high up beside the open fingers: rewarded as lifted (the paper's r_success needs only
+    # the height), but success needs both fingers on it.
+    data = _state(twin, [0.0, 0, 0], fingers=0.04, start_z=0.03)
+    _, terms, flags = _reward(twin, data, 1.0)
+    assert flags["lifted"] and not flags["grasped"]
+    assert not twin.rules.success(data, np)
+
+
+def test_reward_constants_come_from_the_config():
+    twin = replay.CpuTwin(overrides={"reward.dist_scale": 10.0, "reward.grasp": 0.0})
+    data = _state(twin, [0.3, 0, 0])
+    r, _, _ = _reward(twin, data, 0.0)
+    assert r == pytest.approx(0.6 * (1 - TANH(3.0)), abs=1e-6)
