@@ -114,7 +114,9 @@ class PandaLift(Env):
         def finite(x):
             return jp.where(jp.isfinite(x), x, 0.0).astype(jp.float32)
 
-        metrics = {f"reward/{k}": finite(v) for k, v in terms.items()}
+        # Keep keys that wrappers added (Brax's evaluator adds "reward" at reset).
+        metrics = dict(state.metrics)
+        metrics.update({f"reward/{k}": finite(v) for k, v in terms.items()})
         metrics.update(
             success=success.astype(jp.float32),
             # Summed over an episode this telescopes to the success flag at its last step, which is

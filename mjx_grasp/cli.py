@@ -1,0 +1,249 @@
+"""Command lines for train.py and eval.py; the scripts only call these.
+
+Every PPO setting is a flag (`--num_envs 4096`), every task setting a `--task.` flag
+(`--task.reward.dist_scale 10`, `--task.object_xy_range 0.1,0.1`), and `--config FILE` reads a JSON
+file of the same shape as a run's config.json ({"ppo": {...}, "task": {...}}); flags win over it.
+Bad input is one line on stderr and exit code 2, before anything compiles.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import typing
+from pathlib import Path
+from typing import Any, Sequence
+
+from mjx_grasp.config import RewardConfig, TaskConfig
+
+#: What each PPO flag means, for --help.
+PPO_HELP = {
+    "num_timesteps": "total environment steps to train for",
+    "num_envs": "parallel environments (thousands on a GPU)",
+    "num_eval_envs": "environments per evaluation",
+    "num_evals": "evaluations over the run (deterministic episodes; the success curve)",
+    "learning_rate": "Adam learning rate",
+    "entropy_cost": "entropy bonus weight",
+    "discounting": "discount factor gamma",
+    "gae_lambda": "GAE lambda",
+    "unroll_length": "steps per env per rollout",
+    "batch_size": "rollouts per minibatch",
+    "num_minibatches": "minibatches per update",
+    "num_updates_per_batch": "epochs over each batch",
+    "clipping_epsilon": "PPO clip epsilon",
+    "reward_scaling": "multiply rewards by this",
+    "max_grad_norm": "gradient clipping norm",
+    "normalize_observations": "running mean/variance observation normalisation",
+    "policy_hidden_layer_sizes": "policy MLP hidden sizes, e.g. 64,64",
+    "value_hidden_layer_sizes": "value MLP hidden sizes, e.g. 128",
+    "deterministic_eval": "evaluate the tanh of the Gaussian mean",
+    "seed": "random seed",
+    "log_every_steps": "env steps between training-metric logs (0: about 200 per run)",
+    "matmul_precision": "jax_default_matmul_precision (highest avoids TF32)",
+    "devices": "number of GPUs to use (default: all)",
+    "target_success": "stop once an evaluation reaches this success rate, e.g. 0.95",
+}
+
+#: Settings for a CPU-only machine when the user gives none: small enough to start at once.
+CPU_PRESET = {"num_envs": 32, "batch_size": 32, "num_minibatches": 8, "num_eval_envs": 8,
+              "num_timesteps": 2_000_000, "num_evals": 20}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but an error is a single line on stderr and exit code 2."""
+
+    def error(self, message):
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        sys.exit(2)
+
+
+def fail(prog: str, message: str) -> typing.NoReturn:
+    sys.stderr.write(f"{prog}: error: {message}\n")
+    sys.exit(2)
+
+
+def _field_type_name(field: dataclasses.Field) -> str:
+    return str(field.type).replace("typing.", "")
+
+
+def _add_dataclass_flags(parser, cls, prefix: str, help_texts: dict[str, str]):
+    for field in dataclasses.fields(cls):
+        default = field.default if field.default is not dataclasses.MISSING else None
+        if dataclasses.is_dataclass(default) or field.default_factory is not dataclasses.MISSING:
+            nested = field.default_factory() if default is None else default
+            if dataclasses.is_dataclass(nested):
+                _add_dataclass_flags(parser, type(nested), f"{prefix}{field.name}.", {})
+                continue
+        parser.add_argument(
+            f"--{prefix}{field.name}", dest=f"{prefix}{field.name}", default=None, metavar="V",
+            help=f"{help_texts.get(field.name, '')} [{_field_type_name(field)}, default {default}]",
+        )
+
+
+def _collect(args: argparse.Namespace, prefix: str) -> dict[str, Any]:
+    return {k[len(prefix):]: v for k, v in vars(args).items()
+            if k.startswith(prefix) and v is not None}
+
+
+# ---- train.py --------------------------------------------------------------------------------------
+
+def train_parser() -> argparse.ArgumentParser:
+    from mjx_grasp.training import PPOConfig
+
+    parser = OneLineParser(
+        prog="train.py",
+        description="Train the Panda lift policy with Brax PPO over MJX (GPU if JAX finds one). "
+                    "`train.py export RUN_DIR -o policy.npz` writes a run's policy file.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--run-dir", default=None,
+                        help="output directory (default: runs/<date-time>)")
+    parser.add_argument("--resume", metavar="RUN_DIR", default=None,
+                        help="continue an interrupted run from its newest checkpoint")
+    parser.add_argument("--init-from", metavar="CHECKPOINT", default=None,
+                        help="fine-tune: start from a checkpoint's (or a run's newest) params")
+    parser.add_argument("--config", metavar="FILE", default=None,
+                        help='JSON file {"ppo": {...}, "task": {...}}; flags override it')
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ppo = parser.add_argument_group("PPO (Brax)")
+    _add_dataclass_flags(ppo, PPOConfig, "", PPO_HELP)
+    task = parser.add_argument_group("task (mjx_grasp.default_config fields)")
+    _add_dataclass_flags(task, TaskConfig, "task.", {})
+    return parser
+
+
+def _read_config_file(prog: str, path: str) -> tuple[dict, dict]:
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        fail(prog, f"config file not found: {path}")
+    except (OSError, ValueError) as err:
+        fail(prog, f"config file {path} is not JSON: {err}")
+    # A run's own config.json works too: its other keys (start step, versions) are ignored.
+    if not isinstance(data, dict) or not ({"ppo", "task"} & set(data)):
+        fail(prog, f"config file {path} must hold an object with 'ppo' and/or 'task'")
+    return data.get("ppo", {}) or {}, data.get("task", {}) or {}
+
+
+def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def train_main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "export":
+        return export_main(argv[1:])
+    parser = train_parser()
+    args = parser.parse_args(argv)
+    from mjx_grasp import training
+
+    prog = parser.prog
+    ppo_over, task_over = _collect(args, ""), _collect(args, "task.")
+    for k in list(ppo_over):
+        if k.startswith("task.") or k in ("run_dir", "resume", "init_from", "config", "no_progress"):
+            del ppo_over[k]
+    if args.config:
+        file_ppo, file_task = _read_config_file(prog, args.config)
+        ppo_over = {**_flatten(file_ppo), **ppo_over}
+        task_over = {**_flatten(file_task), **task_over}
+    if args.resume and args.init_from:
+        fail(prog, "--resume and --init-from cannot be combined")
+    try:
+        if args.resume:
+            if ppo_over or task_over:
+                # Only the step budget may change on resume; the rest is the run's own config.
+                extra = set(ppo_over) - {"num_timesteps"}
+                if extra or task_over:
+                    fail(prog, "--resume continues a run with its saved config; only "
+                               "--num_timesteps may be given")
+            saved, _ = training.load_run_config(args.resume)
+            if "num_timesteps" in ppo_over:
+                config = training.run_config_from_overrides(saved, ppo_over, {})
+                _write_budget(args.resume, config)
+            run_dir = Path(args.resume)
+            config, start, restore = training.prepare_run(run_dir, resume=True)
+        else:
+            import jax
+
+            from mjx_grasp.config import default_config
+
+            on_cpu = jax.default_backend() == "cpu"
+            if on_cpu:
+                preset = {k: v for k, v in CPU_PRESET.items() if k not in ppo_over}
+                if preset:
+                    print("train.py: no GPU found; CPU settings for what you did not set: "
+                          + ", ".join(f"{k}={v}" for k, v in preset.items()), file=sys.stderr)
+                ppo_over = {**preset, **ppo_over}
+            base = training.RunConfig(task=default_config(), ppo=training.PPOConfig())
+            config = training.run_config_from_overrides(base, ppo_over, task_over)
+            run_dir = Path(args.run_dir or _default_run_dir())
+            config, start, restore = training.prepare_run(run_dir, config, init_from=args.init_from)
+            import jax as _jax
+
+            training.validate(config.ppo, config.task, _jax.local_device_count())
+            # Building the task checks the object choice before anything compiles.
+            from mjx_grasp import scene
+
+            scene.load_model(config.task.object, config.task.object_xml)
+    except (training.ConfigError, ValueError) as err:
+        fail(prog, str(err))
+    print(f"train.py: run directory {run_dir}", file=sys.stderr)
+    import signal
+
+    def _terminate(signum, frame):  # a time limit or a cluster stop: end like Ctrl-C, keep results
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        result = training.train(run_dir, config if not args.resume else None,
+                                resume=bool(args.resume), init_from=args.init_from,
+                                show_progress=not args.no_progress)
+    except training.ConfigError as err:
+        fail(prog, str(err))
+    except KeyboardInterrupt:
+        print(f"\ntrain.py: interrupted; checkpoints and metrics are in {run_dir}; continue "
+              f"with: python train.py --resume {run_dir}", file=sys.stderr)
+        return 130
+    s = result.summary
+    print(json.dumps({k: s[k] for k in ("final_step", "final_success", "wall_s", "compile_s",
+                                        "train_steps_per_s")}, default=str))
+    return 0
+
+
+def _write_budget(run_dir: str, config) -> None:
+    path = Path(run_dir) / "config.json"
+    saved = json.loads(path.read_text())
+    saved["ppo"]["num_timesteps"] = config.ppo.num_timesteps
+    path.write_text(json.dumps(saved, indent=2, sort_keys=True))
+
+
+def _default_run_dir() -> str:
+    import datetime
+
+    return str(Path("runs") / datetime.datetime.now().strftime("%Y%m%d-%H%M%S"))
+
+
+# ---- train.py export -----------------------------------------------------------------------------
+
+def export_main(argv: Sequence[str]) -> int:
+    parser = OneLineParser(prog="train.py export",
+                           description="Write a run's (or a checkpoint's) policy as one .npz file.")
+    parser.add_argument("run", metavar="RUN_DIR", help="a run directory or a checkpoint folder")
+    parser.add_argument("-o", "--output", required=True, help="the .npz file to write")
+    args = parser.parse_args(list(argv))
+    from mjx_grasp import policy_file, training
+
+    try:
+        path = policy_file.export_run(args.run, args.output)
+    except (training.ConfigError, policy_file.PolicyFileError, ValueError) as err:
+        fail(parser.prog, str(err))
+    print(f"wrote {path}")
+    return 0

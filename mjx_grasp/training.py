@@ -1,0 +1,513 @@
+"""Training PandaLift with Brax PPO: the paper's networks, progress, metrics, plots, checkpoints.
+
+One run writes one directory:
+  config.json          the resolved task and PPO config, the start step, versions, devices
+  checkpoints/<step>/  Brax's own orbax checkpoints (normaliser, policy and value params)
+  metrics.jsonl        one JSON record per log point (training episodes and evaluations)
+  tensorboard/         the same metrics for TensorBoard
+  reward.png, success.png   mean episode reward and evaluation success rate against env steps
+  summary.json         timings (compile, training, evaluation), steps/s, success milestones
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from mjx_grasp import xla
+
+xla.configure_for_cpu()
+
+import jax  # noqa: E402
+
+from mjx_grasp import compat  # noqa: E402
+from mjx_grasp.config import TaskConfig, default_config, from_dict, override  # noqa: E402
+
+
+class ConfigError(ValueError):
+    """A training setting that cannot work; the message is one line for a user."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """Brax PPO settings. The paper gives the networks, clip epsilon 0.2 and GAE; the rest is ours."""
+
+    num_timesteps: int = 50_000_000  # env steps (policy steps summed over envs)
+    num_envs: int = 4096
+    num_eval_envs: int = 128
+    num_evals: int = 25  # evaluations (deterministic episodes) spread over the run
+    learning_rate: float = 3e-4
+    entropy_cost: float = 1e-2
+    discounting: float = 0.99  # at 250 Hz: a horizon of about 100 steps (0.4 s)
+    gae_lambda: float = 0.95
+    unroll_length: int = 10
+    batch_size: int = 512
+    num_minibatches: int = 32
+    num_updates_per_batch: int = 4
+    clipping_epsilon: float = 0.2  # the paper's epsilon
+    reward_scaling: float = 1.0
+    max_grad_norm: float = 1.0
+    normalize_observations: bool = True  # running mean/variance, as in the paper
+    policy_hidden_layer_sizes: tuple[int, ...] = (64, 64)  # 46 -> 64 -> 64 -> 16
+    value_hidden_layer_sizes: tuple[int, ...] = (128,)  # 46 -> 128 -> 1
+    deterministic_eval: bool = True
+    seed: int = 0
+    # How often the progress bar and metrics log get training-episode statistics (env steps);
+    # 0 picks about 200 updates per run.
+    log_every_steps: int = 0
+    # TF32 matmuls (JAX's default on Ampere/Hopper) are reported to break RL training
+    # (playground#86): PPO's small networks lose nothing by computing in full float32.
+    matmul_precision: str = "highest"
+    devices: int | None = None  # GPUs to spread envs over; None = all visible
+    target_success: float | None = None  # stop once an evaluation reaches this success rate
+
+    def env_steps_per_update(self) -> int:
+        return self.batch_size * self.unroll_length * self.num_minibatches
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    task: TaskConfig = dataclasses.field(default_factory=default_config)
+    ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
+
+
+def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None) -> None:
+    """Raise ConfigError for settings Brax would reject (or hang on), before anything compiles."""
+    if ppo.num_envs <= 0:
+        raise ConfigError(f"num_envs must be positive, got {ppo.num_envs}")
+    if ppo.num_timesteps <= 0:
+        raise ConfigError(f"num_timesteps must be positive, got {ppo.num_timesteps}")
+    for name in ("batch_size", "num_minibatches", "unroll_length", "num_updates_per_batch",
+                 "num_eval_envs"):
+        if getattr(ppo, name) <= 0:
+            raise ConfigError(f"{name} must be positive, got {getattr(ppo, name)}")
+    if ppo.num_evals < 1:
+        raise ConfigError(f"num_evals must be at least 1, got {ppo.num_evals}")
+    if (ppo.batch_size * ppo.num_minibatches) % ppo.num_envs:
+        raise ConfigError(
+            f"batch_size * num_minibatches ({ppo.batch_size} * {ppo.num_minibatches}) must be a "
+            f"multiple of num_envs ({ppo.num_envs})"
+        )
+    if ppo.devices is not None and ppo.devices <= 0:
+        raise ConfigError(f"devices must be positive, got {ppo.devices}")
+    if device_count is not None:
+        use = min(ppo.devices or device_count, device_count)
+        if ppo.devices is not None and ppo.devices > device_count:
+            raise ConfigError(f"--devices {ppo.devices} asked for, but JAX sees {device_count}")
+        if ppo.num_envs % use:
+            raise ConfigError(f"num_envs ({ppo.num_envs}) must divide evenly over {use} devices")
+        if ppo.batch_size % use:
+            raise ConfigError(f"batch_size ({ppo.batch_size}) must divide evenly over {use} devices")
+    if ppo.target_success is not None and not 0 < ppo.target_success <= 1:
+        raise ConfigError(f"target_success must be in (0, 1], got {ppo.target_success}")
+    if task.episode_length <= 0:
+        raise ConfigError(f"episode_length must be positive, got {task.episode_length}")
+
+
+# ---- run directory -----------------------------------------------------------------------------
+
+def checkpoint_dir(run_dir: Path) -> Path:
+    return Path(run_dir) / "checkpoints"
+
+
+def latest_checkpoint(path: str | Path) -> Path | None:
+    """The newest Brax checkpoint under a run directory, a checkpoints/ folder, or the path itself."""
+    path = Path(path)
+    if (path / "ppo_network_config.json").is_file():
+        return path
+    for folder in (checkpoint_dir(path), path):
+        if folder.is_dir():
+            steps = sorted(
+                (p for p in folder.iterdir() if p.name.isdigit() and
+                 (p / "ppo_network_config.json").is_file()),
+                key=lambda p: int(p.name),
+            )
+            if steps:
+                return steps[-1]
+    return None
+
+
+def load_run_config(run_dir: str | Path) -> tuple[RunConfig, dict[str, Any]]:
+    """The RunConfig a run directory was made with, and the rest of its config.json."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise ConfigError(f"{run_dir} is not a run directory (no config.json)")
+    try:
+        saved = json.loads(path.read_text())
+        config = RunConfig(task=from_dict(TaskConfig, saved["task"]),
+                           ppo=from_dict(PPOConfig, saved["ppo"]))
+    except (ValueError, KeyError, TypeError) as err:
+        raise ConfigError(f"{path} cannot be read: {err}") from None
+    return config, saved
+
+
+# ---- networks ------------------------------------------------------------------------------------
+
+def network_factory(ppo: PPOConfig):
+    """Brax's PPO networks with the paper's shapes: ReLU MLPs, a tanh-squashed Gaussian whose mean
+    and standard deviation are the policy's 2 x 8 outputs."""
+    from brax.training.agents.ppo import networks as ppo_networks
+    from flax import linen
+
+    return functools.partial(
+        ppo_networks.make_ppo_networks,
+        policy_hidden_layer_sizes=tuple(ppo.policy_hidden_layer_sizes),
+        value_hidden_layer_sizes=tuple(ppo.value_hidden_layer_sizes),
+        activation=linen.relu,
+        distribution_type="tanh_normal",
+    )
+
+
+# ---- logging -------------------------------------------------------------------------------------
+
+class CompileTimer:
+    """Sums JAX's compile-stage durations (tracing, lowering, XLA compile) as they happen."""
+
+    EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
+              "/jax/core/compile/jaxpr_to_mlir_module_duration",
+              "/jax/core/compile/backend_compile_duration")
+
+    def __init__(self):
+        self.seconds = 0.0
+        self.active = True
+        jax.monitoring.register_event_duration_secs_listener(self._listen)
+
+    def _listen(self, name, duration, **_):
+        if self.active and name in self.EVENTS:
+            self.seconds += duration
+
+
+class RunLogger:
+    """Progress bar, metrics.jsonl, TensorBoard and the two plots, fed by Brax's callbacks."""
+
+    def __init__(self, run_dir: Path, total_steps: int, step_offset: int, show_progress: bool):
+        from tensorboardX import SummaryWriter
+        from tqdm import tqdm
+
+        self.run_dir = run_dir
+        self.step_offset = step_offset
+        self.jsonl = open(run_dir / "metrics.jsonl", "a")
+        self.tb = SummaryWriter(str(run_dir / "tensorboard"))
+        self.bar = tqdm(total=total_steps, initial=step_offset, unit="step", unit_scale=True,
+                        dynamic_ncols=True, disable=not show_progress, smoothing=0.1,
+                        bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}, "
+                                   "{rate_fmt}]{postfix}")
+        self.records = self._read_existing()
+        self.last_reward = self.last_success = None
+        self.first_train_log_time = None
+
+    def _read_existing(self) -> list[dict]:
+        path = self.run_dir / "metrics.jsonl"
+        if not path.is_file():
+            return []
+        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+    def log(self, kind: str, step: int, metrics: dict[str, Any]) -> dict:
+        step = int(step) + self.step_offset
+        values = {k: float(v) for k, v in metrics.items() if _is_scalar(v)}
+        record = {"kind": kind, "step": step, "time": time.time(), **values}
+        self.records.append(record)
+        self.jsonl.write(json.dumps(record) + "\n")
+        self.jsonl.flush()
+        for k, v in values.items():
+            self.tb.add_scalar(k, v, step)
+        self.tb.flush()
+        if kind == "train":
+            self.last_reward = values.get("episode/sum_reward", self.last_reward)
+            if self.first_train_log_time is None:
+                self.first_train_log_time = time.time()
+        else:
+            self.last_reward = values.get("eval/episode_reward", self.last_reward)
+            self.last_success = values.get("eval/episode_success_delta", self.last_success)
+            self.plot()
+        self.bar.n = min(max(self.bar.n, step), self.bar.total)
+        postfix = {}
+        if self.last_reward is not None:
+            postfix["reward"] = f"{self.last_reward:.1f}"
+        if self.last_success is not None:
+            postfix["success"] = f"{self.last_success:.0%}"
+        sps = values.get("episode/sps") or values.get("training/sps")
+        if sps:
+            postfix["sps"] = f"{sps:,.0f}"
+        self.bar.set_postfix(postfix, refresh=False)
+        self.bar.refresh()
+        return record
+
+    def plot(self) -> None:
+        """Figures 4 and 5 of the paper: mean episode reward and success rate against env steps."""
+        plot_metrics(self.records, self.run_dir)
+
+    def close(self):
+        self.bar.close()
+        self.jsonl.close()
+        self.tb.close()
+
+
+def plot_metrics(records: list[dict], out_dir: Path) -> bool:
+    """Write reward.png and success.png from metrics records; False if matplotlib is missing."""
+    try:
+        import matplotlib
+    except ImportError:
+        return False
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    evals = [r for r in records if r["kind"] == "eval"]
+    trains = [r for r in records if r["kind"] == "train" and "episode/sum_reward" in r]
+    for name, key, train_key, label in (
+        ("reward.png", "eval/episode_reward", "episode/sum_reward", "mean episode reward"),
+        ("success.png", "eval/episode_success_delta", "episode/success_delta", "success rate"),
+    ):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        if trains and any(train_key in r for r in trains):
+            ax.plot([r["step"] for r in trains if train_key in r],
+                    [r[train_key] for r in trains if train_key in r],
+                    color="0.6", lw=1, label="training episodes")
+        if evals:
+            ax.plot([r["step"] for r in evals], [r.get(key, math.nan) for r in evals],
+                    "o-", color="C0", label="evaluation (deterministic)")
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(label)
+        if name == "success.png":
+            ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best")
+        fig.tight_layout()
+        fig.savefig(Path(out_dir) / name, dpi=100)
+        plt.close(fig)
+    return True
+
+
+def _is_scalar(v) -> bool:
+    try:
+        return getattr(v, "ndim", 0) == 0 and math.isfinite(float(v))
+    except (TypeError, ValueError):
+        return False
+
+
+class _TargetReached(Exception):
+    pass
+
+
+# ---- training ------------------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class TrainResult:
+    run_dir: Path
+    final_step: int
+    final_checkpoint: Path | None
+    summary: dict[str, Any]
+    params: Any = None
+    make_policy: Any = None
+
+
+def prepare_run(
+    run_dir: str | Path,
+    config: RunConfig | None = None,
+    resume: bool = False,
+    init_from: str | Path | None = None,
+) -> tuple[RunConfig, int, Path | None]:
+    """Check everything that can be checked before compiling: returns (config, start step,
+    checkpoint to restore). Raises ConfigError with a one-line message."""
+    run_dir = Path(run_dir)
+    restore = None
+    start_step = 0
+    if resume:
+        config, _ = load_run_config(run_dir)
+        restore = latest_checkpoint(run_dir)
+        if restore is None:
+            raise ConfigError(f"{run_dir} has no checkpoint to resume from")
+        start_step = int(restore.name)
+    else:
+        config = config or RunConfig()
+        if (run_dir / "config.json").exists():
+            raise ConfigError(f"{run_dir} already holds a run: use --resume, or another --run-dir")
+        if init_from is not None:
+            restore = latest_checkpoint(init_from)
+            if restore is None:
+                raise ConfigError(f"no Brax checkpoint found at {init_from}")
+    validate(config.ppo, config.task)
+    if start_step >= config.ppo.num_timesteps:
+        raise ConfigError(f"{run_dir} already reached {start_step} of "
+                          f"{config.ppo.num_timesteps} steps: raise --num_timesteps to go on")
+    return config, start_step, restore
+
+
+def train(
+    run_dir: str | Path,
+    config: RunConfig | None = None,
+    resume: bool = False,
+    init_from: str | Path | None = None,
+    show_progress: bool = True,
+) -> TrainResult:
+    """Train (or resume, or fine-tune) PandaLift with Brax PPO, writing everything to run_dir.
+
+    resume: continue run_dir from its newest checkpoint with its saved config; the step count
+      carries on. init_from: start a new run from the params of a checkpoint (fine-tuning).
+      Brax restores the observation normaliser and the policy and value params, not the optimiser
+      state (brax#655): Adam's moments start from zero again in both cases.
+    """
+    run_dir = Path(run_dir)
+    config, start_step, restore = prepare_run(run_dir, config, resume, init_from)
+    ppo, task_cfg = config.ppo, config.task
+    validate(ppo, task_cfg, jax.local_device_count())
+    compat.patch_brax()
+    jax.config.update("jax_default_matmul_precision", ppo.matmul_precision)
+
+    from brax.training.agents.ppo import checkpoint as ppo_checkpoint
+    from brax.training.agents.ppo import train as ppo_train
+
+    from mjx_grasp.env import PandaLift
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_dir = checkpoint_dir(run_dir)
+    ckpt_dir.mkdir(exist_ok=True)
+    devices = jax.local_devices()[: ppo.devices or jax.local_device_count()]
+    meta = {
+        "task": task_cfg.to_dict(),
+        "ppo": dataclasses.asdict(ppo),
+        "start_step": start_step,
+        "restored_from": str(restore) if restore else None,
+        "resumed": resume,
+        "jax": jax.__version__,
+        "devices": [str(d.device_kind) for d in devices],
+        "platform": devices[0].platform,
+    }
+    if not resume:
+        (run_dir / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    else:
+        (run_dir / f"resume-{start_step}.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+
+    env = PandaLift(task_cfg)
+    eval_env = PandaLift(task_cfg)
+    factory = network_factory(ppo)
+    net_config = ppo_checkpoint.network_config(
+        observation_size=env.observation_size, action_size=env.action_size,
+        normalize_observations=ppo.normalize_observations, network_factory=factory,
+    )
+    remaining = ppo.num_timesteps - start_step
+    log_every = ppo.log_every_steps or max(ppo.env_steps_per_update(), remaining // 200)
+
+    logger = RunLogger(run_dir, ppo.num_timesteps, start_step, show_progress)
+    timer = CompileTimer()
+    state = {"last_ckpt": None, "last_step": start_step, "reached": {}, "evals": 0}
+    wall_start = time.time()
+
+    def progress_fn(step, metrics):
+        kind = "eval" if any(k.startswith("eval/") for k in metrics) else "train"
+        record = logger.log(kind, step, metrics)
+        if kind == "eval":
+            state["evals"] += 1
+            success = record.get("eval/episode_success_delta")
+            if success is not None:
+                for level in (0.5, 0.9, 0.95, 1.0):
+                    if success >= level and str(level) not in state["reached"]:
+                        state["reached"][str(level)] = {
+                            "step": record["step"], "wall_s": time.time() - wall_start,
+                            "compile_s": timer.seconds}
+                target = ppo.target_success
+                if target is not None and success >= target and record["step"] > start_step:
+                    raise _TargetReached
+
+    def policy_params_fn(step, make_policy, params):
+        total = start_step + int(step)
+        state["last_step"] = total
+        if int(step) == 0:
+            return  # the start: nothing learned yet (or the restored params, already on disk)
+        ppo_checkpoint.save(ckpt_dir, total, params, net_config)
+        state["last_ckpt"] = ckpt_dir / f"{total:012d}"
+
+    kwargs = dict(
+        num_timesteps=remaining,
+        num_envs=ppo.num_envs,
+        episode_length=task_cfg.episode_length,
+        max_devices_per_host=ppo.devices,
+        learning_rate=ppo.learning_rate,
+        entropy_cost=ppo.entropy_cost,
+        discounting=ppo.discounting,
+        gae_lambda=ppo.gae_lambda,
+        unroll_length=ppo.unroll_length,
+        batch_size=ppo.batch_size,
+        num_minibatches=ppo.num_minibatches,
+        num_updates_per_batch=ppo.num_updates_per_batch,
+        clipping_epsilon=ppo.clipping_epsilon,
+        reward_scaling=ppo.reward_scaling,
+        max_grad_norm=ppo.max_grad_norm,
+        normalize_observations=ppo.normalize_observations,
+        network_factory=factory,
+        seed=ppo.seed + start_step,  # a resumed run draws fresh episodes
+        num_evals=ppo.num_evals + 1,  # + the evaluation brax runs before training
+        eval_env=eval_env,
+        num_eval_envs=ppo.num_eval_envs,
+        deterministic_eval=ppo.deterministic_eval,
+        log_training_metrics=True,
+        training_metrics_steps=log_every,
+        progress_fn=progress_fn,
+        policy_params_fn=policy_params_fn,
+        restore_checkpoint_path=str(restore) if restore else None,
+    )
+    make_policy = params = None
+    stopped_early = interrupted = False
+    try:
+        make_policy, params, _ = ppo_train.train(environment=env, **kwargs)
+    except _TargetReached:
+        stopped_early = True
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (train.py turns it into this)
+        interrupted = True
+    finally:
+        timer.active = False
+        logger.close()
+    wall = time.time() - wall_start
+    evals = [r for r in logger.records if r["kind"] == "eval" and r["step"] >= start_step]
+    last_eval = evals[-1] if evals else {}
+    summary = {
+        "start_step": start_step,
+        "final_step": state["last_step"],
+        "stopped_at_target": stopped_early,
+        "interrupted": interrupted,
+        "wall_s": wall,
+        "compile_s": timer.seconds,
+        "eval_s": last_eval.get("eval/walltime"),
+        "train_s": last_eval.get("training/walltime"),
+        "train_steps_per_s": last_eval.get("training/sps"),
+        "final_success": last_eval.get("eval/episode_success_delta"),
+        "final_eval_reward": last_eval.get("eval/episode_reward"),
+        "success_reached": state["reached"],
+        "devices": meta["devices"],
+        "num_envs": ppo.num_envs,
+    }
+    name = "summary.json" if not resume else f"summary-from-{start_step}.json"
+    (run_dir / name).write_text(json.dumps(summary, indent=2))
+    if interrupted:
+        raise KeyboardInterrupt
+    return TrainResult(run_dir, state["last_step"], state["last_ckpt"], summary, params, make_policy)
+
+
+def load_params(checkpoint: str | Path):
+    """(normaliser, policy, value) params of a Brax checkpoint, by path to it or to a run."""
+    from brax.training.agents.ppo import checkpoint as ppo_checkpoint
+
+    path = latest_checkpoint(checkpoint)
+    if path is None:
+        raise ConfigError(f"no Brax checkpoint found at {checkpoint}")
+    return ppo_checkpoint.load(path), path
+
+
+def run_config_from_overrides(
+    base: RunConfig, ppo_overrides: dict[str, Any], task_overrides: dict[str, Any]
+) -> RunConfig:
+    """A RunConfig with dotted-name changes to its PPO and task parts (ConfigError on bad ones)."""
+    try:
+        return RunConfig(task=override(base.task, task_overrides),
+                         ppo=override(base.ppo, ppo_overrides))
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+
+
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
