@@ -44,6 +44,9 @@ class TaskConfig:
 
     object: str = "cube"  # one of mjx_grasp.scene.OBJECTS
     object_xml: str | None = None  # a user's own object (a body with a free joint); wins over object
+    # Train on several objects: each episode puts one of these, drawn uniformly, on the table
+    # (the others wait off the table). Empty: just `object`.
+    objects: tuple[str, ...] = ()
     sim_dt: float = 0.002  # 500 Hz physics, the robot controller's rate
     ctrl_dt: float = 0.004  # 250 Hz policy: 2 physics steps per policy step
     episode_length: int = 600  # policy steps

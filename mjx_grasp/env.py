@@ -34,7 +34,9 @@ class PandaLift(Env):
     def __init__(self, config: TaskConfig | None = None, overrides: Mapping[str, Any] | None = None):
         config = config if config is not None else default_config()
         self.config = override(config, overrides or {})
-        self.mj_model = scene.load_model(self.config.object, self.config.object_xml, self.config.sim_dt)
+        self.mj_model = scene.load_model(
+            self.config.object, self.config.object_xml, self.config.sim_dt, self.config.objects
+        )
         self.ids = scene.SceneIds.from_model(self.mj_model)
         self.rules = task.TaskRules(self.config, self.ids)
         self.mjx_model = mjx.put_model(self.mj_model)
@@ -55,26 +57,29 @@ class PandaLift(Env):
     def dt(self) -> float:
         return self.config.ctrl_dt
 
-    def reset_data(self, qpos: jax.Array) -> mjx.Data:
-        """MJX data at rest in configuration `qpos`, episode memory initialised, kinematics done."""
+    def reset_data(self, qpos: jax.Array, choice: jax.Array | int = 0) -> mjx.Data:
+        """MJX data at rest in configuration `qpos` with object `choice` in play, episode memory
+        initialised, kinematics done."""
         data = mjx.make_data(self.mjx_model)
-        start_z = qpos[self.ids.object_qpos_adr + 2]
+        start_z = qpos[self.ids.object_qpos_adr + 7 * choice + 2]
         data = data.replace(
             qpos=qpos,
             ctrl=jp.asarray(self.ids.home_ctrl, dtype=jp.float32),
-            userdata=self.rules.initial_userdata(start_z, jp),
+            userdata=self.rules.initial_userdata(start_z, choice, jp),
         )
         return mjx.forward(self.mjx_model, data)
 
     def reset(self, rng: jax.Array) -> State:
-        k_joint, k_obj, k_yaw = jax.random.split(rng, 3)
+        k_joint, k_obj, k_yaw, k_choice = jax.random.split(rng, 4)
+        choice = jax.random.randint(k_choice, (), 0, len(self.ids.object_bodies))
         qpos = self.rules.initial_qpos(
             jax.random.uniform(k_joint, (7,), minval=-1.0, maxval=1.0),
             jax.random.uniform(k_obj, (2,), minval=-1.0, maxval=1.0),
             jax.random.uniform(k_yaw, (), minval=-1.0, maxval=1.0),
+            choice,
             jp,
         )
-        data = self.reset_data(qpos)
+        data = self.reset_data(qpos, choice)
         metrics = {f"reward/{k}": jp.zeros(()) for k in task.REWARD_TERMS}
         metrics.update(success=jp.zeros(()), success_delta=jp.zeros(()), lifting=jp.zeros(()),
                        grasped=jp.zeros(()))

@@ -30,22 +30,25 @@ class CpuTwin:
     def __init__(self, config: TaskConfig | None = None, overrides: Mapping[str, Any] | None = None):
         config = config if config is not None else default_config()
         self.config = override(config, overrides or {})
-        self.model = scene.load_model(self.config.object, self.config.object_xml, self.config.sim_dt)
+        self.model = scene.load_model(
+            self.config.object, self.config.object_xml, self.config.sim_dt, self.config.objects
+        )
         self.ids = scene.SceneIds.from_model(self.model)
         self.rules = task.TaskRules(self.config, self.ids)
         self.data = mujoco.MjData(self.model)
 
     def set_state(self, qpos: np.ndarray, qvel: np.ndarray | None = None,
-                  userdata: np.ndarray | None = None) -> np.ndarray:
-        """Put the simulator in a given state (at rest unless qvel is given); returns the obs."""
+                  userdata: np.ndarray | None = None, choice: int = 0) -> np.ndarray:
+        """Put the simulator in a given state (at rest unless qvel is given), object `choice` in
+        play; returns the observation."""
         d = self.data
         mujoco.mj_resetData(self.model, d)
         d.qpos[:] = qpos
         d.qvel[:] = 0.0 if qvel is None else qvel
         d.ctrl[:] = self.ids.home_ctrl
-        start_z = np.float32(d.qpos[self.ids.object_qpos_adr + 2])
+        start_z = np.float32(d.qpos[self.ids.object_qpos_adr + 7 * choice + 2])
         d.userdata[:] = (
-            self.rules.initial_userdata(start_z, np) if userdata is None else userdata
+            self.rules.initial_userdata(start_z, choice, np) if userdata is None else userdata
         )
         mujoco.mj_forward(self.model, d)
         return self.rules.observation(d, np)
@@ -53,13 +56,12 @@ class CpuTwin:
     def reset(self, rng: np.random.Generator | int | None = None) -> np.ndarray:
         """A new episode; the start-state noise of the config is drawn from `rng`."""
         rng = np.random.default_rng(rng)
-        qpos = self.rules.initial_qpos(
-            rng.uniform(-1.0, 1.0, 7).astype(np.float32),
-            rng.uniform(-1.0, 1.0, 2).astype(np.float32),
-            np.float32(rng.uniform(-1.0, 1.0)),
-            np,
-        )
-        return self.set_state(qpos)
+        joint_u = rng.uniform(-1.0, 1.0, 7).astype(np.float32)
+        object_u = rng.uniform(-1.0, 1.0, 2).astype(np.float32)
+        yaw_u = np.float32(rng.uniform(-1.0, 1.0))
+        choice = int(rng.integers(len(self.ids.object_bodies)))
+        qpos = self.rules.initial_qpos(joint_u, object_u, yaw_u, choice, np)
+        return self.set_state(qpos, choice=choice)
 
     def observation(self) -> np.ndarray:
         return self.rules.observation(self.data, np)

@@ -34,7 +34,11 @@ FINGER_OPEN = 0.04
 USERDATA_PREV_ACTION = slice(0, 8)  # the previous policy action, start of the interpolation
 USERDATA_OBJECT_START_Z = 8  # the object's height at reset
 USERDATA_PREV_SUCCESS = 9  # the previous step's success flag
-NUSERDATA = 10
+USERDATA_OBJECT_INDEX = 10  # which of the scene's objects is on the table this episode
+NUSERDATA = 11
+#: Where the objects not in play this episode wait, resting on the (infinite) table plane behind
+#: the robot, out of its reach: (x, y) of object k is PARK_X, PARK_Y0 + k * PARK_DY.
+PARK_X, PARK_Y0, PARK_DY = -1.5, -0.9, 0.6
 
 # Object geoms collide with the fingers and palm (contype 2) and with the table (contype 1).
 OBJECT_CONTYPE, OBJECT_CONAFFINITY = 1, 3
@@ -52,13 +56,19 @@ class SceneIds:
     arm_dof_adr: np.ndarray  # (7,) qvel addresses of joint1..joint7
     finger_qpos_adr: np.ndarray  # (2,)
     finger_dof_adr: np.ndarray  # (2,)
-    object_qpos_adr: int  # first of 7 (position 3, quaternion 4)
-    object_dof_adr: int  # first of 6
-    object_body: int
+    object_qpos_adr: int  # the first (or only) object's qpos: position 3, quaternion 4
+    object_body: int  # the first (or only) object's body
+    object_bodies: np.ndarray  # (K,) every object's body; qpos blocks follow the fingers in order
+    object_rest_qpos: np.ndarray  # (K, 7) each object resting at OBJECT_START_XY
+    object_park_qpos: np.ndarray  # (K, 7) each object resting at its parking place
     hand_body: int
     grip_site: int
-    left_contact_adr: np.ndarray  # sensordata addresses: contacts found, left pad with each object geom
+    # sensordata addresses of the contact sensors (contacts found) of each pad with each object
+    # geom, and which object each one belongs to
+    left_contact_adr: np.ndarray
+    left_contact_owner: np.ndarray
     right_contact_adr: np.ndarray
+    right_contact_owner: np.ndarray
     grip_linvel_adr: np.ndarray  # (3,) grip site linear velocity (world frame) in sensordata
     grip_angvel_adr: np.ndarray  # (3,) grip site angular velocity (world frame) in sensordata
     arm_ctrl_adr: np.ndarray  # (7,) torque actuators
@@ -76,33 +86,52 @@ class SceneIds:
 
         arm = [joint(n) for n in ARM_JOINTS]
         fingers = [joint(n) for n in FINGER_JOINTS]
-        obj_joint = model.body("object").jntadr[0]
+        names = object_body_names(model)
+        bodies = np.array([model.body(n).id for n in names], dtype=np.int32)
+        qpos_adr = np.array([model.jnt_qposadr[model.body_jntadr[b]] for b in bodies])
+        # The task assembles qpos as [7 arm, 2 fingers, 7 per object]: check the model agrees.
+        if not (np.array_equal([j.qposadr[0] for j in arm + fingers], np.arange(9))
+                and np.array_equal(qpos_adr, 9 + 7 * np.arange(len(bodies)))
+                and model.nq == 9 + 7 * len(bodies)):
+            raise SceneError("scene qpos layout must be arm, fingers, then each object's free joint")
+        rest = np.stack([model.qpos0[a : a + 7] for a in qpos_adr])
+        park = rest.copy()
+        park[:, 0] = PARK_X
+        park[:, 1] = PARK_Y0 + PARK_DY * np.arange(len(bodies))
 
         def sensor_adr(prefix):
-            adr = [
-                model.sensor_adr[i]
-                for i in range(model.nsensor)
-                if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i).startswith(prefix)
-            ]
-            return np.asarray(adr, dtype=np.int32)
+            adr, owner = [], []
+            for i in range(model.nsensor):
+                name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i)
+                if name.startswith(prefix):
+                    adr.append(model.sensor_adr[i])
+                    geom = model.sensor_refid[i]
+                    owner.append(int(np.nonzero(bodies == model.geom_bodyid[geom])[0][0]))
+            return np.asarray(adr, dtype=np.int32), np.asarray(owner, dtype=np.int32)
 
         def vec_sensor(name):
             s = model.sensor(name)
             return np.arange(s.adr[0], s.adr[0] + 3, dtype=np.int32)
 
         key = model.key("home")
+        left_adr, left_owner = sensor_adr("contact_left_pad")
+        right_adr, right_owner = sensor_adr("contact_right_pad")
         return SceneIds(
             arm_qpos_adr=np.array([j.qposadr[0] for j in arm], dtype=np.int32),
             arm_dof_adr=np.array([j.dofadr[0] for j in arm], dtype=np.int32),
             finger_qpos_adr=np.array([j.qposadr[0] for j in fingers], dtype=np.int32),
             finger_dof_adr=np.array([j.dofadr[0] for j in fingers], dtype=np.int32),
-            object_qpos_adr=int(model.jnt_qposadr[obj_joint]),
-            object_dof_adr=int(model.jnt_dofadr[obj_joint]),
-            object_body=model.body("object").id,
+            object_qpos_adr=int(qpos_adr[0]),
+            object_body=int(bodies[0]),
+            object_bodies=bodies,
+            object_rest_qpos=rest,
+            object_park_qpos=park,
             hand_body=model.body("hand").id,
             grip_site=model.site("grip_site").id,
-            left_contact_adr=sensor_adr("contact_left_pad"),
-            right_contact_adr=sensor_adr("contact_right_pad"),
+            left_contact_adr=left_adr,
+            left_contact_owner=left_owner,
+            right_contact_adr=right_adr,
+            right_contact_owner=right_owner,
             grip_linvel_adr=vec_sensor("grip_linvel"),
             grip_angvel_adr=vec_sensor("grip_angvel"),
             arm_ctrl_adr=np.array([model.actuator(n).id for n in ARM_JOINTS], dtype=np.int32),
@@ -141,36 +170,59 @@ def _object_body_spec(xml_path: Path) -> tuple[mujoco.MjSpec, mujoco.MjsBody]:
     raise SceneError(f"object file {xml_path} has no top-level body with a free joint")
 
 
-def build_spec(obj: str = "cube", object_xml: str | Path | None = None) -> mujoco.MjSpec:
-    """The training scene as an MjSpec, with `obj` (or the body in `object_xml`) as "object"."""
+def object_body_names(model: mujoco.MjModel) -> list[str]:
+    """The scene's object bodies in qpos order: "object", or "object0", "object1", ..."""
+    names = [model.body(i).name for i in range(model.nbody)]
+    if "object" in names:
+        return ["object"]
+    return sorted((n for n in names if n.startswith("object") and n[6:].isdigit()),
+                  key=lambda n: int(n[6:]))
+
+
+def build_spec(
+    obj: str = "cube", object_xml: str | Path | None = None, objects: tuple[str, ...] = ()
+) -> mujoco.MjSpec:
+    """The training scene as an MjSpec.
+
+    With `objects` empty: `obj` (or the body in `object_xml`) becomes the body "object". With several
+    names in `objects`: each becomes "object0", "object1", ... (one per episode is put on the table,
+    the others parked; see task.TaskRules.initial_qpos).
+    """
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
-    spec.memory = 2 << 20
+    spec.memory = 4 << 20
     spec.nuserdata = NUSERDATA
-    source = Path(object_xml) if object_xml is not None else object_xml_path(obj)
-    variant_spec, variant = _object_body_spec(source)
+    if objects:
+        sources = [(f"object{k}", object_xml_path(name)) for k, name in enumerate(objects)]
+    else:
+        sources = [("object", Path(object_xml) if object_xml is not None else object_xml_path(obj))]
     spec.delete(spec.body("object"))
-    frame = spec.worldbody.add_frame(pos=[*OBJECT_START_XY, 0.0])
-    body = frame.attach_body(variant, "object_", "")
-    del variant_spec  # attach_body copied the body
-    body.name = "object"
-    for i, geom in enumerate(body.geoms):
-        geom.contype, geom.conaffinity = OBJECT_CONTYPE, OBJECT_CONAFFINITY
-        if not geom.name:  # a user's geoms may be unnamed; the contact sensors need names
-            geom.name = f"object_unnamed_geom{i}"
+    bodies = []
+    for body_name, source in sources:
+        variant_spec, variant = _object_body_spec(source)
+        frame = spec.worldbody.add_frame(pos=[*OBJECT_START_XY, 0.0])
+        body = frame.attach_body(variant, f"{body_name}_", "")
+        del variant_spec  # attach_body copied the body
+        body.name = body_name
+        for i, geom in enumerate(body.geoms):
+            geom.contype, geom.conaffinity = OBJECT_CONTYPE, OBJECT_CONAFFINITY
+            if not geom.name:  # a user's geoms may be unnamed; the contact sensors need names
+                geom.name = f"{body_name}_unnamed_geom{i}"
+        bodies.append(body)
     # Contact sensors, one per (pad, object geom): MJX and MuJoCo both fill them, so "the finger
     # touches the object" is read the same way in training and in replay.
     for pad in FINGER_PADS:
-        for geom in body.geoms:
-            spec.add_sensor(
-                name=f"contact_{pad}_{geom.name}",
-                type=mujoco.mjtSensor.mjSENS_CONTACT,
-                objtype=mujoco.mjtObj.mjOBJ_GEOM,
-                objname=pad,
-                reftype=mujoco.mjtObj.mjOBJ_GEOM,
-                refname=geom.name,
-                intprm=[1, 0, 1],  # data "found", no reduction, one slot
-                dim=1,
-            )
+        for body in bodies:
+            for geom in body.geoms:
+                spec.add_sensor(
+                    name=f"contact_{pad}_{geom.name}",
+                    type=mujoco.mjtSensor.mjSENS_CONTACT,
+                    objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                    objname=pad,
+                    reftype=mujoco.mjtObj.mjOBJ_GEOM,
+                    refname=geom.name,
+                    intprm=[1, 0, 1],  # data "found", no reduction, one slot
+                    dim=1,
+                )
     for name, kind in (
         ("grip_linvel", mujoco.mjtSensor.mjSENS_FRAMELINVEL),
         ("grip_angvel", mujoco.mjtSensor.mjSENS_FRAMEANGVEL),
@@ -182,17 +234,23 @@ def build_spec(obj: str = "cube", object_xml: str | Path | None = None) -> mujoc
 
 
 def load_model(
-    obj: str = "cube", object_xml: str | Path | None = None, timestep: float = 0.002
+    obj: str = "cube",
+    object_xml: str | Path | None = None,
+    timestep: float = 0.002,
+    objects: tuple[str, ...] = (),
 ) -> mujoco.MjModel:
-    """Compile the training scene with the chosen object. Raises SceneError on a bad object."""
-    spec = build_spec(obj, object_xml)
+    """Compile the training scene with the chosen object(s). Raises SceneError on a bad object."""
+    for name in objects:
+        object_xml_path(name)  # unknown names fail here, with the list of known ones
+    spec = build_spec(obj, object_xml, tuple(objects))
     try:
         model = spec.compile()
     except Exception as err:
         raise SceneError(f"scene does not compile with this object: {str(err).splitlines()[0]}") from None
-    # The keyframe's object pose comes from the object's own file, resting at OBJECT_START_XY.
     model.opt.timestep = timestep
+    # The keyframe: the first object resting at OBJECT_START_XY (its pose from its own file), any
+    # others at their parking places.
+    ids = SceneIds.from_model(model)
     key = model.key("home")
-    adr = model.jnt_qposadr[model.body("object").jntadr[0]]
-    key.qpos[adr : adr + 7] = model.qpos0[adr : adr + 7]
+    key.qpos[9:] = np.concatenate([ids.object_rest_qpos[:1], ids.object_park_qpos[1:]]).ravel()
     return model

@@ -98,30 +98,34 @@ class TaskRules:
         return xp.concatenate([tau, self.finger_target(a)[None]]).astype(xp.float32)
 
     # ---- reset -------------------------------------------------------------------------------
-    def initial_qpos(self, joint_u, object_u, yaw_u, xp):
-        """The start configuration from uniform draws in [-1, 1]: joint_u (7,), object_u (2,),
-        yaw_u (). With the default config (no noise) it is the keyframe "home"."""
+    def initial_qpos(self, joint_u, object_u, yaw_u, choice, xp):
+        """The start configuration from uniform draws in [-1, 1] (joint_u (7,), object_u (2,),
+        yaw_u ()) and the index of the object put on the table (the others are parked). With the
+        default config (no noise, one object) it is the keyframe "home"."""
         cfg, ids = self.config, self.ids
-        qpos = xp.asarray(ids.home_qpos, dtype=xp.float32)
-        arm = qpos[ids.arm_qpos_adr] + joint_u * cfg.joint_noise * (self.joint_high - self.joint_low)
+        home = xp.asarray(ids.home_qpos, dtype=xp.float32)
+        arm = home[:7] + joint_u * cfg.joint_noise * (self.joint_high - self.joint_low)
         arm = xp.clip(arm, self.joint_low, self.joint_high)
-        o = ids.object_qpos_adr
-        xy = qpos[o : o + 2] + xp.asarray(cfg.object_offset, dtype=xp.float32)
+        rest = xp.asarray(ids.object_rest_qpos, dtype=xp.float32)[choice]
+        xy = rest[:2] + xp.asarray(cfg.object_offset, dtype=xp.float32)
         xy = xy + object_u * xp.asarray(cfg.object_xy_range, dtype=xp.float32)
         half_yaw = 0.5 * yaw_u * cfg.object_yaw_range
-        quat = xp.stack([xp.cos(half_yaw), 0.0 * half_yaw, 0.0 * half_yaw, xp.sin(half_yaw)])
+        yaw = xp.stack([xp.cos(half_yaw), 0.0 * half_yaw, 0.0 * half_yaw, xp.sin(half_yaw)])
         # Rotate the object's own resting orientation (from its file) about the world z axis.
-        quat = quat_mul(quat, qpos[o + 3 : o + 7], xp)
-        parts = [qpos[: ids.arm_qpos_adr[0]], arm, qpos[ids.arm_qpos_adr[-1] + 1 : o], xy,
-                 qpos[o + 2 : o + 3], quat, qpos[o + 7 :]]
-        return xp.concatenate(parts).astype(xp.float32)
+        placed = xp.concatenate([xy, rest[2:3], quat_mul(yaw, rest[3:7], xp)])
+        k = len(ids.object_bodies)
+        on_table = (xp.arange(k) == choice)[:, None]
+        objects = xp.where(on_table, placed[None, :], xp.asarray(ids.object_park_qpos, dtype=xp.float32))
+        return xp.concatenate([arm, home[7:9], xp.reshape(objects, (-1,))]).astype(xp.float32)
 
-    def initial_userdata(self, object_start_z, xp):
-        """Episode memory at reset: previous action = rest, object start height, no success."""
+    def initial_userdata(self, object_start_z, choice, xp):
+        """Episode memory at reset: previous action = rest, object start height, no success yet,
+        which object is in play."""
         return xp.concatenate([
             xp.asarray(REST_ACTION, dtype=xp.float32),
             xp.reshape(object_start_z, (1,)).astype(xp.float32),
-            xp.zeros(scene.NUSERDATA - 9, dtype=xp.float32),
+            xp.zeros(1, dtype=xp.float32),
+            xp.reshape(choice, (1,)).astype(xp.float32),
         ])
 
     def next_userdata(self, userdata, action, success, xp):
@@ -133,12 +137,20 @@ class TaskRules:
             userdata[scene.USERDATA_PREV_SUCCESS + 1 :],
         ])
 
+    def object_index(self, data, xp):
+        """Which of the scene's objects is in play (0 for a one-object scene)."""
+        return data.userdata[scene.USERDATA_OBJECT_INDEX].astype(xp.int32)
+
     # ---- reading the state -------------------------------------------------------------------
     def grip_pos(self, data):
         return data.site_xpos[self.ids.grip_site]
 
-    def object_pos(self, data):
-        return data.xpos[self.ids.object_body]
+    def object_body(self, data, xp):
+        """The body id of the object in play."""
+        return xp.asarray(self.ids.object_bodies)[self.object_index(data, xp)]
+
+    def object_pos(self, data, xp):
+        return data.xpos[self.object_body(data, xp)]
 
     def grip_velocity(self, data, xp):
         """(6,) grip site velocity, linear then angular, world frame."""
@@ -147,21 +159,24 @@ class TaskRules:
 
     def finger_contacts(self, data, xp):
         """(left touches object, right touches object) as booleans."""
-        sd = data.sensordata
-        return (xp.sum(sd[self.ids.left_contact_adr]) > 0, xp.sum(sd[self.ids.right_contact_adr]) > 0)
+        sd, ids = data.sensordata, self.ids
+        k = self.object_index(data, xp)
+        left = xp.sum(xp.where(ids.left_contact_owner == k, sd[ids.left_contact_adr], 0.0))
+        right = xp.sum(xp.where(ids.right_contact_owner == k, sd[ids.right_contact_adr], 0.0))
+        return left > 0, right > 0
 
     def observation(self, data, xp):
         """The 46-number observation (OBSERVATION_LAYOUT). Non-finite entries become 0."""
         ids = self.ids
         q = data.qpos[ids.arm_qpos_adr]
         grip = self.grip_pos(data)
-        obj = self.object_pos(data)
+        obj = self.object_pos(data, xp)
         parts = [
             xp.cos(q), xp.sin(q), data.qvel[ids.arm_dof_adr], grip, data.xquat[ids.hand_body],
             data.qpos[ids.finger_qpos_adr], data.qvel[ids.finger_dof_adr],
             data.sensordata[ids.grip_linvel_adr],
             data.userdata[scene.USERDATA_PREV_ACTION][7:8],
-            obj, data.xquat[ids.object_body], obj - grip,
+            obj, data.xquat[self.object_body(data, xp)], obj - grip,
         ]
         obs = xp.concatenate(parts).astype(xp.float32)
         return xp.where(xp.isfinite(obs), obs, 0.0)
@@ -173,7 +188,7 @@ class TaskRules:
         Also returns the indicators "lifting" (phase), "grasped" (both fingers touch) and "lifted".
         """
         r = self.config.reward
-        d = xp.linalg.norm(self.grip_pos(data) - self.object_pos(data))
+        d = xp.linalg.norm(self.grip_pos(data) - self.object_pos(data, xp))
         r_dist = 1.0 - xp.tanh(r.dist_scale * d)
         speed = xp.linalg.norm(self.grip_velocity(data, xp))
         r_vel = xp.where(d < r.vel_radius, 1.0 - xp.tanh(speed / r.vel_divisor), 0.0)
@@ -182,7 +197,7 @@ class TaskRules:
         left, right = self.finger_contacts(data, xp)
         grasped = left & right
         start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
-        lifted = self.object_pos(data)[2] > start_z + r.lift_height
+        lifted = self.object_pos(data, xp)[2] > start_z + r.lift_height
         terms = {
             "dist": xp.where(lifting, r.lift_dist, r.reach_dist) * r_dist,
             "vel": xp.where(lifting, r.lift_vel, r.reach_vel) * r_vel,
@@ -203,12 +218,12 @@ class TaskRules:
         """The object is held by both fingers at least lift_height above its start height."""
         left, right = self.finger_contacts(data, xp)
         start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
-        return left & right & (self.object_pos(data)[2] >= start_z + self.config.reward.lift_height)
+        return left & right & (self.object_pos(data, xp)[2] >= start_z + self.config.reward.lift_height)
 
     def terminated(self, data, xp):
         """End early on a non-finite state or when the object has left the table."""
         bad = ~(xp.all(xp.isfinite(data.qpos)) & xp.all(xp.isfinite(data.qvel)))
-        x, y, z = self.object_pos(data)[0], self.object_pos(data)[1], self.object_pos(data)[2]
+        x, y, z = self.object_pos(data, xp)[0], self.object_pos(data, xp)[1], self.object_pos(data, xp)[2]
         x0, x1, y0, y1 = scene.TABLE_EXTENT
         off_table = (x < x0) | (x > x1) | (y < y0) | (y > y1) | (z < -0.05)
         return bad | off_table

@@ -1,0 +1,204 @@
+"""Replaying a policy file in CPU MuJoCo: trials, the paper's Tables I and II, and the same cases in
+batched MJX for the simulator-gap figure.
+
+A trial succeeds when the object is held by both fingers at least 10 cm above its start height at
+the end of the episode (the task's success flag at the last step), the same rule as training's
+evaluation success rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from mjx_grasp import scene, task
+from mjx_grasp.config import TaskConfig, default_config, override
+from mjx_grasp.policy_file import NumpyPolicy
+from mjx_grasp.replay import CpuTwin
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One row of an evaluation protocol."""
+
+    name: str
+    object: str = "cube"
+    joint_noise: float = 0.0
+    object_offset: tuple[float, float] = (0.0, 0.0)
+    trials: int = 10
+    paper: str = ""  # the paper's result for this row
+    object_xml: str | None = None
+
+    @property
+    def has_noise(self) -> bool:
+        return self.joint_noise > 0
+
+
+#: Table I: fixed positions, 10 trials per object; the paper: 10/10 each.
+TABLE_I = (
+    Case("nominal cube, 6 cm", "cube", paper="10/10"),
+    Case("smaller cube, 4 cm", "small_cube", paper="10/10"),
+    Case("cylinder r 3 cm, h 3 cm", "cylinder", paper="10/10"),
+    Case("screwdriver", "screwdriver", paper="10/10"),
+)
+#: Table II: varied start, nominal cube. Object offsets are along the table's y axis (sideways);
+#: the paper does not say which direction. Its +10 cm row needed 30 min more training.
+TABLE_II = (
+    Case("joint position noise, max 2%", joint_noise=0.02, paper="8/10"),
+    Case("object +8 cm", object_offset=(0.0, 0.08), paper="7/10 (14/20 with -8 cm)"),
+    Case("object -8 cm", object_offset=(0.0, -0.08), paper="7/10 (14/20 with +8 cm)"),
+    Case("object +10 cm", object_offset=(0.0, 0.10), paper="10/10 after extra training"),
+)
+
+
+@dataclasses.dataclass
+class Trial:
+    seed: int
+    success: bool
+    first_success_step: int | None
+    steps: int
+    max_lift: float  # highest object z above its start, m
+    final_grip_to_object: float  # m
+
+
+def case_config(policy: NumpyPolicy, case: Case) -> TaskConfig:
+    """The policy's task config (from its file) with the case's object and start changes."""
+    saved = policy.metadata.get("task_config")
+    base = override(default_config(), saved) if saved else default_config()
+    return override(base, {"object": case.object, "object_xml": case.object_xml, "objects": (),
+                           "joint_noise": case.joint_noise, "object_offset": case.object_offset,
+                           "object_xy_range": (0.0, 0.0), "object_yaw_range": 0.0})
+
+
+def run_trial(twin: CpuTwin, policy: Callable, seed: int, on_step: Callable | None = None) -> Trial:
+    """One episode in the CPU twin under a deterministic policy."""
+    obs = twin.reset(np.random.default_rng(seed))
+    ids, rules = twin.ids, twin.rules
+    start_z = float(twin.data.userdata[scene.USERDATA_OBJECT_START_Z])
+    first, max_lift, result, t = None, 0.0, None, 0
+    for t in range(twin.config.episode_length):
+        result = twin.step(policy(obs))
+        obs = result.obs
+        if on_step is not None:
+            on_step(twin)
+        max_lift = max(max_lift, float(rules.object_pos(twin.data, np)[2]) - start_z)
+        if result.success and first is None:
+            first = t
+        if result.done:
+            break
+    d = float(np.linalg.norm(rules.grip_pos(twin.data) - rules.object_pos(twin.data, np)))
+    return Trial(seed, bool(result.success), first, t + 1, max_lift, d)
+
+
+def run_case(policy: NumpyPolicy, case: Case, seed: int = 0, on_step=None) -> list[Trial]:
+    policy.check_task(task.OBSERVATION_SIZE, task.ACTION_SIZE)
+    twin = CpuTwin(case_config(policy, case))
+    return [run_trial(twin, policy, seed + i, on_step if i == 0 else None) for i in range(case.trials)]
+
+
+def summarize(trials: Sequence[Trial]) -> dict[str, Any]:
+    n, k = len(trials), sum(t.success for t in trials)
+    return {"trials": n, "successes": k, "success_rate": k / n if n else 0.0,
+            "per_trial": [dataclasses.asdict(t) for t in trials]}
+
+
+# ---- the same cases in batched MJX ------------------------------------------------------------------
+
+def mjx_success_rates(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0) -> list[float]:
+    """Each case's success rate in MJX: the same start states (drawn by the CPU twin's code with the
+    same seeds), the same policy, all trials of a case in one batch. One compiled program per
+    object scene."""
+    import jax
+    import jax.numpy as jp
+
+    from mjx_grasp.env import PandaLift
+
+    params = [(jp.asarray(k), jp.asarray(b)) for k, b in zip(policy.kernels, policy.biases)]
+    mean, std = jp.asarray(policy.obs_mean), jp.asarray(policy.obs_std)
+
+    def act(obs):
+        x = (obs - mean) / std
+        for i, (k, b) in enumerate(params):
+            x = x @ k + b
+            if i < len(params) - 1:
+                x = jax.nn.relu(x) if policy.activation == "relu" else jp.tanh(x)
+        return jp.tanh(x[..., : policy.action_size])
+
+    envs: dict[tuple, Any] = {}
+    rates = []
+    for case in cases:
+        config = case_config(policy, case)
+        key = (config.object, config.object_xml)
+        if key not in envs:
+            env = PandaLift(override(config, {"joint_noise": 0.0, "object_offset": (0.0, 0.0)}))
+
+            def rollout(qpos, env=env):
+                data = jax.vmap(env.reset_data)(qpos)
+                state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), qpos.shape[0]))
+                state = state.replace(pipeline_state=data,
+                                      obs=jax.vmap(lambda d: env.rules.observation(d, jp))(data))
+
+                def body(carry, _):
+                    s, done, ok = carry
+                    s = jax.vmap(env.step)(s, act(s.obs))
+                    ok = jp.where(done > 0, ok, s.metrics["success"])
+                    return (s, jp.maximum(done, s.done), ok), None
+
+                zeros = jp.zeros(qpos.shape[0])
+                (_, _, ok), _ = jax.lax.scan(body, (state, zeros, zeros), None,
+                                             length=env.config.episode_length)
+                return ok
+
+            envs[key] = jax.jit(rollout)
+        twin = CpuTwin(config)
+        starts = []
+        for i in range(case.trials):
+            twin.reset(np.random.default_rng(seed + i))
+            starts.append(np.array(twin.data.qpos, dtype=np.float32))
+        ok = np.asarray(envs[key](jp.asarray(np.stack(starts))))
+        rates.append(float(ok.mean()))
+    return rates
+
+
+# ---- the paper's protocol ---------------------------------------------------------------------------
+
+def paper_protocol(policy: NumpyPolicy, seed: int = 0, with_mjx: bool = False,
+                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Tables I and II of the paper, run in CPU MuJoCo (and optionally in MJX)."""
+    tables = {}
+    for table_name, cases in (("Table I", TABLE_I), ("Table II", TABLE_II)):
+        rows = []
+        mjx_rates = mjx_success_rates(policy, cases, seed) if with_mjx else [None] * len(cases)
+        for case, mjx_rate in zip(cases, mjx_rates):
+            if progress:
+                progress(f"{table_name}: {case.name}")
+            summary = summarize(run_case(policy, case, seed))
+            rows.append({"test": case.name, "object": case.object,
+                         "joint_noise": case.joint_noise, "object_offset": list(case.object_offset),
+                         "noise": case.has_noise, "paper": case.paper,
+                         "mjx_success_rate": mjx_rate, **summary})
+        tables[table_name] = rows
+    return tables
+
+
+def format_tables(tables: dict[str, Any]) -> str:
+    """The paper's layout, ours beside its numbers, as Markdown."""
+    lines = []
+    for name, rows in tables.items():
+        lines.append(f"{name}")
+        with_mjx = any(r.get("mjx_success_rate") is not None for r in rows)
+        head = "| test | ours (CPU MuJoCo) |" + (" ours (MJX) |" if with_mjx else "") + " paper |"
+        lines += [head, "|" + "---|" * (head.count("|") - 1)]
+        for r in rows:
+            ours = f"{r['successes']}/{r['trials']}"
+            mjx = ""
+            if with_mjx:
+                mjx = f" {round(r['mjx_success_rate'] * r['trials'])}/{r['trials']} |"
+            lines.append(f"| {r['test']} | {ours} |{mjx} {r['paper']} |")
+        lines.append("")
+    lines.append("Rows without noise start from one fixed state, and policy and simulator are "
+                 "deterministic, so their trials repeat one run; rows with joint noise differ by "
+                 "seed (seeds 0..N-1).")
+    return "\n".join(lines)

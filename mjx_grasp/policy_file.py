@@ -1,0 +1,192 @@
+"""The policy file: a trained policy as one .npz, and a NumPy policy that runs it without JAX.
+
+Format "mjx_grasp_policy" version 1 (all arrays float32 unless said):
+  format            str, "mjx_grasp_policy"
+  version           int, 1
+  obs_mean, obs_std (46,)   observation normaliser: the network sees (obs - mean) / std
+  layer_count       int, number of dense layers L
+  kernel_<i>, bias_<i>      layer i's weights (in, out) and bias (out,), i = 0..L-1
+  activation        str, applied after every layer but the last ("relu")
+  metadata          str, JSON: observation layout name/version and parts, action mapping, sim_dt,
+                    ctrl_dt, Kv, torque and velocity limits, the scene and object, the full task
+                    config, and how the policy was trained (steps, run directory, devices, times)
+The last layer has 2 x 8 outputs (Gaussian mean, then pre-softplus std); the deterministic action is
+tanh(mean), as Brax's deterministic inference computes it.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT = "mjx_grasp_policy"
+VERSION = 1
+ACTIVATIONS = {
+    "relu": lambda x: np.maximum(x, 0.0),
+    "tanh": np.tanh,
+    "swish": lambda x: x / (1.0 + np.exp(-x)),
+}
+
+
+class PolicyFileError(ValueError):
+    """A file that is not a usable policy; the message is one line for a user."""
+
+
+class NumpyPolicy:
+    """A trained policy in plain NumPy: `policy(obs) -> action`, deterministic."""
+
+    def __init__(self, obs_mean, obs_std, kernels, biases, activation: str, metadata: dict):
+        self.obs_mean = np.asarray(obs_mean, dtype=np.float32)
+        self.obs_std = np.asarray(obs_std, dtype=np.float32)
+        self.kernels = [np.asarray(k, dtype=np.float32) for k in kernels]
+        self.biases = [np.asarray(b, dtype=np.float32) for b in biases]
+        if activation not in ACTIVATIONS:
+            raise PolicyFileError(f"unknown activation {activation!r}")
+        self.activation = activation
+        self.metadata = metadata
+        self.observation_size = self.kernels[0].shape[0]
+        self.action_size = self.kernels[-1].shape[1] // 2
+
+    @classmethod
+    def load(cls, path: str | Path) -> "NumpyPolicy":
+        """Read a policy file; PolicyFileError (one line) if it is missing, truncated or not one."""
+        path = Path(path)
+        if not path.is_file():
+            raise PolicyFileError(f"policy file not found: {path}")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                files = dict(z.items())
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError) as err:
+            raise PolicyFileError(f"{path} is not a readable .npz policy file ({err})") from None
+        if str(files.get("format", "")) != FORMAT:
+            raise PolicyFileError(f"{path} is not an mjx_grasp policy file (no format={FORMAT!r})")
+        if int(files.get("version", -1)) != VERSION:
+            raise PolicyFileError(f"{path}: policy format version {files.get('version')} is not "
+                                  f"supported (this mjx_grasp reads version {VERSION})")
+        try:
+            n = int(files["layer_count"])
+            kernels = [files[f"kernel_{i}"] for i in range(n)]
+            biases = [files[f"bias_{i}"] for i in range(n)]
+            metadata = json.loads(str(files["metadata"]))
+            policy = cls(files["obs_mean"], files["obs_std"], kernels, biases,
+                         str(files["activation"]), metadata)
+        except KeyError as err:
+            raise PolicyFileError(f"{path} is incomplete: {err.args[0]} is missing") from None
+        except (ValueError, IndexError) as err:
+            raise PolicyFileError(f"{path} is damaged: {err}") from None
+        policy._check_shapes(path)
+        return policy
+
+    def _check_shapes(self, path) -> None:
+        if self.obs_mean.shape != (self.observation_size,) or self.obs_std.shape != self.obs_mean.shape:
+            raise PolicyFileError(f"{path}: normaliser does not match the first layer's input size")
+        for i, (k, b) in enumerate(zip(self.kernels, self.biases)):
+            if k.ndim != 2 or b.shape != (k.shape[1],):
+                raise PolicyFileError(f"{path}: layer {i} has inconsistent shapes")
+            if i and k.shape[0] != self.kernels[i - 1].shape[1]:
+                raise PolicyFileError(f"{path}: layer {i} does not follow layer {i - 1}")
+        if self.kernels[-1].shape[1] % 2:
+            raise PolicyFileError(f"{path}: the last layer must give a mean and a std per action")
+
+    def logits(self, obs: np.ndarray) -> np.ndarray:
+        x = (np.asarray(obs, dtype=np.float32) - self.obs_mean) / self.obs_std
+        act = ACTIVATIONS[self.activation]
+        for i, (k, b) in enumerate(zip(self.kernels, self.biases)):
+            x = x @ k + b
+            if i < len(self.kernels) - 1:
+                x = act(x)
+        return x
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """(..., 46) observations -> (..., 8) actions in [-1, 1]: tanh of the Gaussian mean."""
+        return np.tanh(self.logits(obs)[..., : self.action_size])
+
+    def check_task(self, observation_size: int, action_size: int) -> None:
+        """PolicyFileError unless the policy fits a task with these sizes."""
+        if (self.observation_size, self.action_size) != (observation_size, action_size):
+            raise PolicyFileError(
+                f"policy takes {self.observation_size} observations and gives {self.action_size} "
+                f"actions; the task has {observation_size} and {action_size}")
+
+
+def policy_arrays(params) -> dict[str, Any]:
+    """The arrays of a Brax PPO (normaliser, policy, value) params tuple, by policy-file name."""
+    normalizer, policy = params[0], params[1]
+    layers = policy["params"]
+    names = sorted(layers, key=lambda n: int(n.rsplit("_", 1)[-1]))  # hidden_0, hidden_1, ...
+    out = {
+        "obs_mean": np.asarray(normalizer.mean, dtype=np.float32),
+        "obs_std": np.asarray(normalizer.std, dtype=np.float32),
+        "layer_count": np.int64(len(names)),
+    }
+    for i, name in enumerate(names):
+        out[f"kernel_{i}"] = np.asarray(layers[name]["kernel"], dtype=np.float32)
+        out[f"bias_{i}"] = np.asarray(layers[name]["bias"], dtype=np.float32)
+    return out
+
+
+def task_metadata(task_config) -> dict[str, Any]:
+    """What replay needs to reproduce training: layout, action mapping, timing, gains, limits."""
+    from mjx_grasp import scene, task
+
+    return {
+        "observation_layout": {"name": task.OBSERVATION_VERSION,
+                               "parts": [list(p) for p in task.OBSERVATION_LAYOUT]},
+        "observation_size": task.OBSERVATION_SIZE,
+        "action_size": task.ACTION_SIZE,
+        "action_mapping": {
+            "joint_velocity": "a[:7] * velocity_fraction * joint_velocity_limits, rad/s",
+            "gripper": "finger opening = 0.04 * (1 - a[7]) / 2 m (negative opens)",
+            "interpolation": "linear from the previous action over the substeps",
+            "velocity_fraction": task_config.velocity_fraction,
+            "joint_velocity_limits": list(scene.JOINT_VELOCITY_LIMITS),
+        },
+        "sim_dt": task_config.sim_dt,
+        "ctrl_dt": task_config.ctrl_dt,
+        "kv": list(task_config.kv),
+        "torque_limits": [87.0] * 4 + [12.0] * 3,
+        "scene": scene.SCENE_XML.name,
+        "object": task_config.object,
+        "objects": list(task_config.objects),
+        "task_config": task_config.to_dict(),
+    }
+
+
+def write(path: str | Path, arrays: dict[str, Any], activation: str, metadata: dict) -> Path:
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise PolicyFileError(f"policy file name must end in .npz: {path}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, format=np.array(FORMAT), version=np.int64(VERSION), activation=np.array(activation),
+             metadata=np.array(json.dumps(metadata, sort_keys=True)), **arrays)
+    return path
+
+
+def export_params(path, params, task_config, activation: str = "relu", training: dict | None = None):
+    """Write Brax PPO params as a policy file for a task config."""
+    meta = task_metadata(task_config)
+    meta["training"] = training or {}
+    return write(path, policy_arrays(params), activation, meta)
+
+
+def export_run(run: str | Path, output: str | Path) -> Path:
+    """Export the newest checkpoint of a run directory (or a checkpoint folder) as a policy file."""
+    from mjx_grasp import training
+
+    run = Path(run)
+    params, ckpt = training.load_params(run)
+    run_dir = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else run
+    config, saved = training.load_run_config(run_dir)
+    info = {"checkpoint": str(ckpt), "env_steps": int(ckpt.name), "devices": saved.get("devices"),
+            "ppo": saved.get("ppo")}
+    summary = run_dir / "summary.json"
+    if summary.is_file():
+        info["summary"] = json.loads(summary.read_text())
+    if tuple(config.ppo.policy_hidden_layer_sizes) and len(params[1]["params"]) != (
+            len(config.ppo.policy_hidden_layer_sizes) + 1):
+        raise PolicyFileError(f"{ckpt}: checkpoint layers do not match the run's network config")
+    return export_params(output, params, config.task, "relu", info)
