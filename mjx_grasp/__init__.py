@@ -3,6 +3,12 @@
 The MJX side (PandaLift) is imported lazily so that replaying a policy needs no JAX.
 """
 
+import os
+
+# mujoco picks its OpenGL backend when it is first imported; EGL renders offscreen without a
+# display (eval.py --video). A user's own MUJOCO_GL wins.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 from mjx_grasp.config import RewardConfig, TaskConfig, default_config, override
 from mjx_grasp.scene import OBJECTS, SceneError
 

@@ -107,6 +107,11 @@ def train_parser() -> argparse.ArgumentParser:
     parser.add_argument("--config", metavar="FILE", default=None,
                         help='JSON file {"ppo": {...}, "task": {...}}; flags override it')
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    multi = parser.add_argument_group("several hosts (jax.distributed; run one process per host)")
+    multi.add_argument("--coordinator", metavar="HOST:PORT", default=None,
+                       help="address of process 0; turns on multi-process training")
+    multi.add_argument("--num-processes", type=int, default=None, help="processes in all")
+    multi.add_argument("--process-id", type=int, default=None, help="this process, 0..N-1")
     ppo = parser.add_argument_group("PPO (Brax)")
     _add_dataclass_flags(ppo, PPOConfig, "", PPO_HELP)
     task = parser.add_argument_group("task (mjx_grasp.default_config fields)")
@@ -148,8 +153,11 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     prog = parser.prog
     ppo_over, task_over = _collect(args, ""), _collect(args, "task.")
     for k in list(ppo_over):
-        if k.startswith("task.") or k in ("run_dir", "resume", "init_from", "config", "no_progress"):
+        if k.startswith("task.") or k in ("run_dir", "resume", "init_from", "config", "no_progress",
+                                          "coordinator", "num_processes", "process_id"):
             del ppo_over[k]
+    if args.coordinator is not None:
+        start_distributed(prog, args.coordinator, args.num_processes, args.process_id)
     if args.config:
         file_ppo, file_task = _read_config_file(prog, args.config)
         ppo_over = {**_flatten(file_ppo), **ppo_over}
@@ -175,12 +183,9 @@ def train_main(argv: Sequence[str] | None = None) -> int:
 
             from mjx_grasp.config import default_config
 
-            on_cpu = jax.default_backend() == "cpu"
-            if on_cpu:
+            preset = {}
+            if jax.default_backend() == "cpu":
                 preset = {k: v for k, v in CPU_PRESET.items() if k not in ppo_over}
-                if preset:
-                    print("train.py: no GPU found; CPU settings for what you did not set: "
-                          + ", ".join(f"{k}={v}" for k, v in preset.items()), file=sys.stderr)
                 ppo_over = {**preset, **ppo_over}
             base = training.RunConfig(task=default_config(), ppo=training.PPOConfig())
             config = training.run_config_from_overrides(base, ppo_over, task_over)
@@ -188,13 +193,17 @@ def train_main(argv: Sequence[str] | None = None) -> int:
             config, start, restore = training.prepare_run(run_dir, config, init_from=args.init_from)
             import jax as _jax
 
-            training.validate(config.ppo, config.task, _jax.local_device_count())
+            training.validate(config.ppo, config.task, _jax.local_device_count(),
+                              _jax.process_count())
             # Building the task checks the object choice before anything compiles.
             from mjx_grasp import scene
 
             scene.load_model(config.task.object, config.task.object_xml)
     except (training.ConfigError, ValueError) as err:
         fail(prog, str(err))
+    if not args.resume and preset:
+        print("train.py: no GPU found; CPU settings for what you did not set: "
+              + ", ".join(f"{k}={v}" for k, v in preset.items()), file=sys.stderr)
     print(f"train.py: run directory {run_dir}", file=sys.stderr)
     import signal
 
@@ -216,6 +225,24 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     print(json.dumps({k: s[k] for k in ("final_step", "final_success", "wall_s", "compile_s",
                                         "train_steps_per_s")}, default=str))
     return 0
+
+
+def start_distributed(prog: str, coordinator: str, num_processes, process_id) -> None:
+    """jax.distributed over the given coordinator; on CPUs the collectives go through gloo."""
+    if num_processes is None or process_id is None:
+        fail(prog, "--coordinator needs --num-processes and --process-id")
+    if num_processes < 1 or not 0 <= process_id < num_processes:
+        fail(prog, f"--process-id must be in 0..{num_processes - 1}, got {process_id}")
+    import jax
+
+    from mjx_grasp import xla
+
+    if not xla.gpu_likely():
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    try:
+        jax.distributed.initialize(coordinator, num_processes, process_id)
+    except Exception as err:  # connection refused, timeout: one line for the user
+        fail(prog, f"jax.distributed could not start at {coordinator}: {str(err).splitlines()[0]}")
 
 
 def _write_budget(run_dir: str, config) -> None:
@@ -246,4 +273,100 @@ def export_main(argv: Sequence[str]) -> int:
     except (training.ConfigError, policy_file.PolicyFileError, ValueError) as err:
         fail(parser.prog, str(err))
     print(f"wrote {path}")
+    return 0
+
+
+# ---- eval.py -------------------------------------------------------------------------------------
+
+DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "policies" / "panda_lift.npz"
+
+
+def eval_parser() -> argparse.ArgumentParser:
+    from mjx_grasp.scene import OBJECTS
+
+    parser = OneLineParser(
+        prog="eval.py",
+        description="Replay a policy file in CPU MuJoCo (no GPU, no JAX needed) and report success.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--policy", default=str(DEFAULT_POLICY), help="policy .npz file")
+    parser.add_argument("--object", default="cube", choices=OBJECTS, help="Table I object")
+    parser.add_argument("--object-xml", default=None, metavar="FILE",
+                        help="your own object: an MJCF file with a body that has a free joint")
+    parser.add_argument("--trials", type=int, default=10, help="episodes to run")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first trial")
+    parser.add_argument("--joint-noise", type=float, default=0.0, metavar="FRACTION",
+                        help="start joint noise, up to this fraction of each joint's range")
+    parser.add_argument("--object-offset", type=float, nargs=2, default=(0.0, 0.0),
+                        metavar=("DX", "DY"), help="shift the object's start, metres")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--video", default=None, metavar="FILE",
+                        help="render the first trial offscreen to a .gif or .mp4")
+    parser.add_argument("--paper", action="store_true",
+                        help="run the paper's Tables I and II and print them beside its numbers")
+    parser.add_argument("--mjx", action="store_true",
+                        help="with --paper: also run every case in batched MJX (needs JAX)")
+    return parser
+
+
+def eval_main(argv: Sequence[str] | None = None) -> int:
+    parser = eval_parser()
+    args = parser.parse_args(argv)
+    prog = parser.prog
+    if args.trials <= 0:
+        fail(prog, f"--trials must be positive, got {args.trials}")
+    if not 0.0 <= args.joint_noise <= 1.0:
+        fail(prog, f"--joint-noise must be a fraction in [0, 1], got {args.joint_noise}")
+    if args.video and Path(args.video).suffix.lower() not in (".gif", ".mp4"):
+        fail(prog, f"--video must name a .gif or .mp4 file, got {args.video}")
+    from mjx_grasp import evaluation, policy_file, scene, task
+
+    try:
+        policy = policy_file.NumpyPolicy.load(args.policy)
+        policy.check_task(task.OBSERVATION_SIZE, task.ACTION_SIZE)
+        if args.object_xml:
+            scene.load_model(object_xml=args.object_xml)  # checks the file before any trial
+    except (policy_file.PolicyFileError, scene.SceneError) as err:
+        fail(prog, str(err))
+
+    if args.paper:
+        tables = evaluation.paper_protocol(
+            policy, args.seed, with_mjx=args.mjx,
+            progress=None if args.json else (lambda s: print(f"  running {s}", file=sys.stderr)))
+        if args.json:
+            print(json.dumps({"policy": args.policy, "tables": tables}))
+        else:
+            print(evaluation.format_tables(tables))
+        return 0
+
+    case = evaluation.Case("custom", args.object, args.joint_noise, tuple(args.object_offset),
+                           args.trials, object_xml=args.object_xml)
+    frames = []
+    on_step = None
+    renderer = None
+    if args.video:
+        from mjx_grasp import video
+
+        try:
+            renderer = video.FrameRecorder(evaluation.case_config(policy, case))
+        except video.VideoError as err:
+            fail(prog, str(err))
+        on_step = renderer.capture
+    trials = evaluation.run_case(policy, case, args.seed, on_step)
+    summary = evaluation.summarize(trials)
+    if renderer is not None:
+        frames = renderer.save(args.video)
+    if args.json:
+        print(json.dumps({"policy": args.policy, "object": args.object_xml or args.object,
+                          "joint_noise": args.joint_noise, "object_offset": list(args.object_offset),
+                          "seed": args.seed, **summary, "video": args.video}))
+    else:
+        for t in trials:
+            status = "success" if t.success else "failure"
+            first = "" if t.first_success_step is None else f", held from step {t.first_success_step}"
+            print(f"trial {t.seed}: {status} (lifted {t.max_lift * 100:.1f} cm{first})")
+        print(f"{summary['successes']}/{summary['trials']} successful "
+              f"({summary['success_rate']:.0%}) with {args.object_xml or args.object}")
+        if args.video:
+            print(f"video of trial {args.seed}: {args.video} ({frames} frames)")
     return 0

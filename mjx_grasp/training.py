@@ -77,8 +77,12 @@ class RunConfig:
     ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
 
 
-def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None) -> None:
-    """Raise ConfigError for settings Brax would reject (or hang on), before anything compiles."""
+def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
+             process_count: int = 1) -> None:
+    """Raise ConfigError for settings Brax would reject (or hang on), before anything compiles.
+
+    device_count: local devices (GPUs) per process, if known; process_count: processes (hosts).
+    """
     if ppo.num_envs <= 0:
         raise ConfigError(f"num_envs must be positive, got {ppo.num_envs}")
     if ppo.num_timesteps <= 0:
@@ -97,9 +101,10 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None) 
     if ppo.devices is not None and ppo.devices <= 0:
         raise ConfigError(f"devices must be positive, got {ppo.devices}")
     if device_count is not None:
-        use = min(ppo.devices or device_count, device_count)
         if ppo.devices is not None and ppo.devices > device_count:
             raise ConfigError(f"--devices {ppo.devices} asked for, but JAX sees {device_count}")
+        # Brax splits envs over the devices of every process (data-parallel; gradients averaged).
+        use = min(ppo.devices or device_count, device_count) * process_count
         if ppo.num_envs % use:
             raise ConfigError(f"num_envs ({ppo.num_envs}) must divide evenly over {use} devices")
         if ppo.batch_size % use:
@@ -297,6 +302,23 @@ class _TargetReached(Exception):
 
 # ---- training ------------------------------------------------------------------------------------
 
+def enable_compile_cache() -> str | None:
+    """JAX's persistent compilation cache, so a resumed or repeated run skips most compiling.
+
+    Directory: $MJX_GRASP_COMPILE_CACHE, else ~/.cache/mjx_grasp/jax; "off" disables it. A cache
+    directory the user set for JAX (JAX_COMPILATION_CACHE_DIR) is left as it is.
+    """
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR") or jax.config.jax_compilation_cache_dir:
+        return jax.config.jax_compilation_cache_dir
+    path = os.environ.get("MJX_GRASP_COMPILE_CACHE",
+                          os.path.join(os.path.expanduser("~"), ".cache", "mjx_grasp", "jax"))
+    if path.lower() == "off":
+        return None
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return path
+
+
 @dataclasses.dataclass
 class TrainResult:
     run_dir: Path
@@ -326,7 +348,8 @@ def prepare_run(
         start_step = int(restore.name)
     else:
         config = config or RunConfig()
-        if (run_dir / "config.json").exists():
+        # (Under jax.distributed only the first process owns the directory.)
+        if (run_dir / "config.json").exists() and jax.process_index() == 0:
             raise ConfigError(f"{run_dir} already holds a run: use --resume, or another --run-dir")
         if init_from is not None:
             restore = latest_checkpoint(init_from)
@@ -356,15 +379,21 @@ def train(
     run_dir = Path(run_dir)
     config, start_step, restore = prepare_run(run_dir, config, resume, init_from)
     ppo, task_cfg = config.ppo, config.task
-    validate(ppo, task_cfg, jax.local_device_count())
+    validate(ppo, task_cfg, jax.local_device_count(), jax.process_count())
+    # With several processes (jax.distributed), the first one writes the run's files; Brax runs the
+    # evaluations and callbacks there too.
+    lead = jax.process_index() == 0
     compat.patch_brax()
     jax.config.update("jax_default_matmul_precision", ppo.matmul_precision)
+    enable_compile_cache()
 
     from brax.training.agents.ppo import checkpoint as ppo_checkpoint
     from brax.training.agents.ppo import train as ppo_train
 
     from mjx_grasp.env import PandaLift
 
+    if not lead:
+        run_dir = run_dir / f"process-{jax.process_index()}"  # its own training-metric log only
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_dir = checkpoint_dir(run_dir)
     ckpt_dir.mkdir(exist_ok=True)
@@ -378,6 +407,7 @@ def train(
         "jax": jax.__version__,
         "devices": [str(d.device_kind) for d in devices],
         "platform": devices[0].platform,
+        "processes": jax.process_count(),
     }
     if not resume:
         (run_dir / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
@@ -394,7 +424,7 @@ def train(
     remaining = ppo.num_timesteps - start_step
     log_every = ppo.log_every_steps or max(ppo.env_steps_per_update(), remaining // 200)
 
-    logger = RunLogger(run_dir, ppo.num_timesteps, start_step, show_progress)
+    logger = RunLogger(run_dir, ppo.num_timesteps, start_step, show_progress and lead)
     timer = CompileTimer()
     state = {"last_ckpt": None, "last_step": start_step, "reached": {}, "evals": 0}
     wall_start = time.time()
@@ -418,7 +448,7 @@ def train(
     def policy_params_fn(step, make_policy, params):
         total = start_step + int(step)
         state["last_step"] = total
-        if int(step) == 0:
+        if int(step) == 0 or not lead:
             return  # the start: nothing learned yet (or the restored params, already on disk)
         ppo_checkpoint.save(ckpt_dir, total, params, net_config)
         state["last_ckpt"] = ckpt_dir / f"{total:012d}"
@@ -480,6 +510,7 @@ def train(
         "final_eval_reward": last_eval.get("eval/episode_reward"),
         "success_reached": state["reached"],
         "devices": meta["devices"],
+        "processes": meta["processes"],
         "num_envs": ppo.num_envs,
     }
     name = "summary.json" if not resume else f"summary-from-{start_step}.json"

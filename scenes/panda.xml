@@ -36,7 +36,7 @@
       </default>
       <default class="collide">
         <!-- contype 2 / conaffinity 1: touches the object and the table, never the other finger -->
-        <geom contype="2" conaffinity="1" group="3" condim="4" friction="1 0.02 0.0001"
+        <geom contype="2" conaffinity="1" group="2" condim="4" friction="1 0.02 0.0001"
               solref="0.01 1" solimp="0.95 0.99 0.001" rgba="0.2 0.2 0.2 1"/>
       </default>
       <default class="finger">

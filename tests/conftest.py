@@ -1,6 +1,8 @@
-"""Shared fixtures. MJX programs are compiled once per session: one env, a few jitted functions."""
+"""Shared fixtures. MJX programs are compiled once per session: one env, a few jitted functions,
+and JAX's persistent compilation cache so that repeated training runs reuse compiled programs."""
 
 import os
+import tempfile
 
 import pytest
 
@@ -8,7 +10,7 @@ from mjx_grasp import xla
 
 # Before any JAX backend starts: MJX on CPU needs the fusion emitters off (see mjx_grasp/xla.py).
 xla.configure_for_cpu()
-os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("MJX_GRASP_COMPILE_CACHE", os.path.join(tempfile.gettempdir(), "mjx_grasp_test_jax_cache"))
 
 
 @pytest.fixture(scope="session")

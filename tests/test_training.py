@@ -1,0 +1,174 @@
+"""Training with Brax PPO on the installed jax: a tiny CPU run, resume, fine-tune, bad arguments."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from mjx_grasp import compat, training
+from mjx_grasp.config import default_config, override
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY_PPO = dict(num_envs=4, batch_size=4, num_minibatches=2, unroll_length=5, num_timesteps=120,
+                num_evals=2, num_eval_envs=2, log_every_steps=40)
+
+
+def tiny_config(**task_changes):
+    task = override(default_config(), {"episode_length": 20, **task_changes})
+    return training.RunConfig(task=task, ppo=override(training.PPOConfig(), TINY_PPO))
+
+
+def _records(run_dir):
+    return [json.loads(l) for l in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("runs") / "tiny"
+    result = training.train(run_dir, tiny_config(), show_progress=False)
+    return run_dir, result
+
+
+def test_training_runs_and_writes_its_outputs(tiny_run):
+    run_dir, result = tiny_run
+    assert result.final_step >= 120
+    records = _records(run_dir)
+    evals = [r for r in records if r["kind"] == "eval"]
+    trains = [r for r in records if r["kind"] == "train"]
+    assert len(evals) == 3 and evals[0]["step"] == 0  # before training, then 2 evaluations
+    assert trains, "training-episode metrics are logged between evaluations"
+    for r in evals[1:]:
+        for loss in ("training/total_loss", "training/policy_loss", "training/v_loss"):
+            assert math.isfinite(r[loss])
+        assert 0.0 <= r["eval/episode_success_delta"] <= 1.0
+    for png in ("reward.png", "success.png"):
+        assert (run_dir / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert list((run_dir / "tensorboard").glob("events.out.tfevents.*"))
+    saved = json.loads((run_dir / "config.json").read_text())
+    assert saved["ppo"]["num_envs"] == 4 and saved["task"]["episode_length"] == 20
+    assert saved["ppo"]["policy_hidden_layer_sizes"] == [64, 64]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["compile_s"] > 0 and summary["train_steps_per_s"] > 0
+    ckpt = training.latest_checkpoint(run_dir)
+    assert ckpt is not None and int(ckpt.name) == result.final_step
+
+
+def test_resume_continues_the_step_count(tiny_run):
+    run_dir, first = tiny_run
+    config = json.loads((run_dir / "config.json").read_text())
+    config["ppo"]["num_timesteps"] = 240
+    (run_dir / "config.json").write_text(json.dumps(config))
+    result = training.train(run_dir, resume=True, show_progress=False)
+    assert result.final_step >= 240
+    later = [r for r in _records(run_dir) if r["kind"] == "eval" and r["step"] > first.final_step]
+    assert later and min(r["step"] for r in later) > first.final_step
+    steps = sorted(int(p.name) for p in (run_dir / "checkpoints").iterdir())
+    # The first run's checkpoints stay; the resumed run's are numbered on from its last one.
+    assert first.final_step in steps and steps[-1] == result.final_step > first.final_step
+
+
+def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path):
+    run_dir, _ = tiny_run
+    start_params, start_ckpt = training.load_params(run_dir)
+    result = training.train(tmp_path / "ft", tiny_config(object_offset=(0.0, 0.1)),
+                            init_from=run_dir, show_progress=False)
+    saved = json.loads((tmp_path / "ft" / "config.json").read_text())
+    assert saved["restored_from"] == str(start_ckpt)
+    assert saved["task"]["object_offset"] == [0.0, 0.1]
+    params, _ = training.load_params(tmp_path / "ft")
+    # The normaliser carried on from the checkpoint: it has seen more observations than this
+    # short run alone gave it.
+    assert int(params[0].count) > int(start_params[0].count) > 0
+    assert result.final_step >= 120
+
+
+def test_device_put_replicated_for_brax_on_this_jax():
+    tree = {"w": np.arange(6.0).reshape(2, 3), "n": np.int32(3)}
+    out = compat.device_put_replicated(tree, jax.local_devices())
+    assert out["w"].shape == (jax.local_device_count(), 2, 3)
+    np.testing.assert_array_equal(np.asarray(out["w"][0]), tree["w"])
+    assert out["n"].dtype == np.int32 and not out["w"].weak_type
+
+
+def _cli(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "train.py", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=120)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--num_envs", "0"], "num_envs must be positive"),
+    (["--num_envs", "6", "--batch_size", "4", "--num_minibatches", "2"], "must be a multiple of num_envs"),
+    (["--num_envs", "many"], "num_envs: expected int"),
+    (["--task.object", "banana"], "unknown object 'banana'"),
+    (["--task.reward.nope", "1"], "unrecognized arguments"),
+])
+def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, message):
+    out = _cli("--run-dir", str(tmp_path / "run"), *args)
+    assert out.returncode == 2, out.stderr
+    assert message in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+    assert not (tmp_path / "run").exists()  # refused before anything was made or compiled
+
+
+def test_resume_without_a_checkpoint_is_refused(tmp_path):
+    out = _cli("--resume", str(tmp_path))
+    assert out.returncode == 2 and "not a run directory" in out.stderr
+    (tmp_path / "config.json").write_text(json.dumps({"task": {}, "ppo": {}}))
+    out = _cli("--resume", str(tmp_path))
+    assert out.returncode == 2 and "has no checkpoint to resume from" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_training_spreads_envs_over_several_devices(tmp_path):
+    """Two virtual CPU devices stand in for two GPUs: Brax pmaps the envs over both."""
+    import os
+
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()
+    run = tmp_path / "two"
+    out = subprocess.run(
+        [sys.executable, "train.py", "--run-dir", str(run), "--no-progress", "--num_envs", "4",
+         "--batch_size", "4", "--num_minibatches", "2", "--unroll_length", "5",
+         "--num_timesteps", "40", "--num_evals", "1", "--num_eval_envs", "2",
+         "--task.episode_length", "10"],
+        cwd=ROOT, capture_output=True, text=True, timeout=900, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["devices"] == ["cpu", "cpu"]
+    assert json.loads((run / "summary.json").read_text())["final_step"] >= 40
+    # num_envs must split evenly over the devices: refused before compiling.
+    out = subprocess.run([sys.executable, "train.py", "--run-dir", str(tmp_path / "odd"),
+                          "--num_envs", "3", "--batch_size", "3", "--num_minibatches", "1"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120, env=env)
+    assert out.returncode == 2 and "must divide evenly over 2 devices" in out.stderr
+
+
+def test_two_processes_train_together_through_jax_distributed(tmp_path):
+    """Multi-host training, on one machine: two processes on loopback, one CPU device each."""
+    import os
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    common = ["--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--no-progress",
+              "--num_envs", "4", "--batch_size", "4", "--num_minibatches", "2",
+              "--unroll_length", "5", "--num_timesteps", "40", "--num_evals", "1",
+              "--num_eval_envs", "2", "--task.episode_length", "10"]
+    run = tmp_path / "multi"
+    procs = [subprocess.Popen([sys.executable, "train.py", "--run-dir", str(run), "--process-id",
+                               str(i), *common], cwd=ROOT, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+             for i in range(2)]
+    outs = [p.communicate(timeout=900) for p in procs]
+    for p, (_, err) in zip(procs, outs):
+        assert p.returncode == 0, err[-2000:]
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["processes"] == 2
+    assert training.latest_checkpoint(run) is not None  # written by process 0
+    assert (run / "process-1" / "metrics.jsonl").exists()  # process 1 kept only its own log
