@@ -39,6 +39,7 @@ PPO_HELP = {
     "policy_hidden_layer_sizes": "policy MLP hidden sizes, e.g. 64,64",
     "value_hidden_layer_sizes": "value MLP hidden sizes, e.g. 128",
     "deterministic_eval": "evaluate the tanh of the Gaussian mean",
+    "num_resets_per_eval": "re-draw all start states this often per evaluation interval",
     "seed": "random seed",
     "log_every_steps": "env steps between training-metric logs (0: about 200 per run)",
     "matmul_precision": "jax_default_matmul_precision (highest avoids TF32)",

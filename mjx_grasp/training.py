@@ -57,6 +57,9 @@ class PPOConfig:
     policy_hidden_layer_sizes: tuple[int, ...] = (64, 64)  # 46 -> 64 -> 64 -> 16
     value_hidden_layer_sizes: tuple[int, ...] = (128,)  # 46 -> 128 -> 1
     deterministic_eval: bool = True
+    # Re-draw every env's start state this many times per evaluation interval (Brax's auto-reset
+    # otherwise returns each env to its own first start): useful with randomisation.
+    num_resets_per_eval: int = 0
     seed: int = 0
     # How often the progress bar and metrics log get training-episode statistics (env steps);
     # 0 picks about 200 updates per run.
@@ -476,6 +479,7 @@ def train(
         eval_env=eval_env,
         num_eval_envs=ppo.num_eval_envs,
         deterministic_eval=ppo.deterministic_eval,
+        num_resets_per_eval=ppo.num_resets_per_eval,
         log_training_metrics=True,
         training_metrics_steps=log_every,
         progress_fn=progress_fn,
