@@ -242,6 +242,11 @@ def start_distributed(prog: str, coordinator: str, num_processes, process_id) ->
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
     try:
         jax.distributed.initialize(coordinator, num_processes, process_id)
+        from jax.experimental import multihost_utils
+
+        # A first collective while all processes stand at the same point sets up the
+        # cross-process context, whose set-up wait is short (30 s with gloo).
+        multihost_utils.sync_global_devices("mjx_grasp start")
     except Exception as err:  # connection refused, timeout: one line for the user
         fail(prog, f"jax.distributed could not start at {coordinator}: {str(err).splitlines()[0]}")
 

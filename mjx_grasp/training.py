@@ -453,6 +453,14 @@ def train(
         state["last_step"] = total
         if int(step) == 0 or not lead:
             return  # the start: nothing learned yet (or the restored params, already on disk)
+        if jax.process_count() > 1:
+            # orbax's save waits for every process, but Brax calls this on process 0 only: write
+            # the policy file (plain NumPy) instead of a resumable checkpoint.
+            from mjx_grasp import policy_file
+
+            policy_file.export_params(run_dir / "policy.npz", params, task_cfg,
+                                      training={"env_steps": total, "processes": jax.process_count()})
+            return
         ppo_checkpoint.save(ckpt_dir, total, params, net_config)
         state["last_ckpt"] = ckpt_dir / f"{total:012d}"
 
@@ -475,7 +483,10 @@ def train(
         normalize_observations=ppo.normalize_observations,
         network_factory=factory,
         seed=ppo.seed + start_step,  # a resumed run draws fresh episodes
-        num_evals=ppo.num_evals + 1,  # + the evaluation brax runs before training
+        # + the evaluation Brax runs before training. Not with several processes: only process 0
+        # evaluates, and the others would wait for it at their first collective longer than CPU
+        # (gloo) collectives allow (30 s).
+        num_evals=ppo.num_evals + (1 if jax.process_count() == 1 else 0),
         eval_env=eval_env,
         num_eval_envs=ppo.num_eval_envs,
         deterministic_eval=ppo.deterministic_eval,
@@ -485,6 +496,10 @@ def train(
         progress_fn=progress_fn,
         policy_params_fn=policy_params_fn,
         restore_checkpoint_path=str(restore) if restore else None,
+        # Brax evaluates on process 0 alone while the other processes wait for it in their next
+        # collective; on CPUs (gloo) that wait outlasts its time-out. Multi-process runs log
+        # training-episode success (episode/success_delta) instead.
+        run_evals=jax.process_count() == 1,
     )
     make_policy = params = None
     stopped_early = interrupted = False

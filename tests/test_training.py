@@ -10,7 +10,7 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_grasp import compat, training
+from mjx_grasp import compat, policy_file, training
 from mjx_grasp.config import default_config, override
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -170,5 +170,6 @@ def test_two_processes_train_together_through_jax_distributed(tmp_path):
         assert p.returncode == 0, err[-2000:]
     saved = json.loads((run / "config.json").read_text())
     assert saved["processes"] == 2
-    assert training.latest_checkpoint(run) is not None  # written by process 0
+    # Process 0 wrote the policy (a policy file: orbax checkpoints need every process).
+    assert policy_file.NumpyPolicy.load(run / "policy.npz").metadata["training"]["processes"] == 2
     assert (run / "process-1" / "metrics.jsonl").exists()  # process 1 kept only its own log
