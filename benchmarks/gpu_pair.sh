@@ -22,6 +22,7 @@ timeout -s TERM "$seconds" python3 train.py --run-dir /tmp/randomized "${common[
 wait
 for name in paper nominal randomized; do
   # one archive a run (what comes back is at most 8 files): its files, checkpoints and log
+  mkdir -p "/tmp/$name"
   grep -v "import warp\|import mujoco_warp" "$OUT/$name.log" > "/tmp/$name/train.log" 2>/dev/null
   rm -f "$OUT/$name.log"
   tar czf "$OUT/$name.tgz" --exclude=tensorboard -C "/tmp/$name" . 2>/dev/null
