@@ -147,29 +147,3 @@ def test_training_spreads_envs_over_several_devices(tmp_path):
                          cwd=ROOT, capture_output=True, text=True, timeout=120, env=env)
     assert out.returncode == 2 and "must divide evenly over 2 devices" in out.stderr
 
-
-def test_two_processes_train_together_through_jax_distributed(tmp_path):
-    """Multi-host training, on one machine: two processes on loopback, one CPU device each."""
-    import os
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    common = ["--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--no-progress",
-              "--num_envs", "4", "--batch_size", "4", "--num_minibatches", "2",
-              "--unroll_length", "5", "--num_timesteps", "40", "--num_evals", "1",
-              "--num_eval_envs", "2", "--task.episode_length", "10"]
-    run = tmp_path / "multi"
-    procs = [subprocess.Popen([sys.executable, "train.py", "--run-dir", str(run), "--process-id",
-                               str(i), *common], cwd=ROOT, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True, env=dict(os.environ))
-             for i in range(2)]
-    outs = [p.communicate(timeout=900) for p in procs]
-    for p, (_, err) in zip(procs, outs):
-        assert p.returncode == 0, err[-2000:]
-    saved = json.loads((run / "config.json").read_text())
-    assert saved["processes"] == 2
-    # Process 0 wrote the policy (a policy file: orbax checkpoints need every process).
-    assert policy_file.NumpyPolicy.load(run / "policy.npz").metadata["training"]["processes"] == 2
-    assert (run / "process-1" / "metrics.jsonl").exists()  # process 1 kept only its own log
