@@ -15,7 +15,6 @@ from mjx_grasp import xla
 xla.configure_for_cpu()
 
 import jax  # noqa: E402
-import jax.numpy as jp  # noqa: E402
 
 from mjx_grasp.env import PandaLift  # noqa: E402
 

@@ -16,7 +16,7 @@ import typing
 from pathlib import Path
 from typing import Any, Sequence
 
-from mjx_grasp.config import RewardConfig, TaskConfig
+from mjx_grasp.config import TaskConfig
 
 #: What each PPO flag means, for --help.
 PPO_HELP = {
@@ -327,6 +327,9 @@ def eval_main(argv: Sequence[str] | None = None) -> int:
         fail(prog, f"--video must name a .gif or .mp4 file, got {args.video}")
     from mjx_grasp import evaluation, policy_file, scene, task
 
+    if Path(args.policy) == DEFAULT_POLICY and not DEFAULT_POLICY.is_file():
+        fail(prog, f"no policy ships at {DEFAULT_POLICY} yet: pass --policy FILE "
+                   "(train.py export RUN_DIR -o FILE writes one)")
     try:
         policy = policy_file.NumpyPolicy.load(args.policy)
         policy.check_task(task.OBSERVATION_SIZE, task.ACTION_SIZE)

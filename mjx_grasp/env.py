@@ -19,7 +19,7 @@ from brax.envs.base import Env, State  # noqa: E402
 from mujoco import mjx  # noqa: E402
 
 from mjx_grasp import scene, task  # noqa: E402
-from mjx_grasp.config import TaskConfig, default_config, override
+from mjx_grasp.config import TaskConfig
 
 
 class PandaLift(Env):
@@ -32,13 +32,7 @@ class PandaLift(Env):
     """
 
     def __init__(self, config: TaskConfig | None = None, overrides: Mapping[str, Any] | None = None):
-        config = config if config is not None else default_config()
-        self.config = override(config, overrides or {})
-        self.mj_model = scene.load_model(
-            self.config.object, self.config.object_xml, self.config.sim_dt, self.config.objects
-        )
-        self.ids = scene.SceneIds.from_model(self.mj_model)
-        self.rules = task.TaskRules(self.config, self.ids)
+        self.config, self.mj_model, self.ids, self.rules = task.build(config, overrides)
         self.mjx_model = mjx.put_model(self.mj_model)
 
     @property

@@ -75,7 +75,7 @@ def case_config(policy: NumpyPolicy, case: Case) -> TaskConfig:
 def run_trial(twin: CpuTwin, policy: Callable, seed: int, on_step: Callable | None = None) -> Trial:
     """One episode in the CPU twin under a deterministic policy."""
     obs = twin.reset(np.random.default_rng(seed))
-    ids, rules = twin.ids, twin.rules
+    rules = twin.rules
     start_z = float(twin.data.userdata[scene.USERDATA_OBJECT_START_Z])
     first, max_lift, result, t = None, 0.0, None, 0
     for t in range(twin.config.episode_length):

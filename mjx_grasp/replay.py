@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 
 from mjx_grasp import scene, task
-from mjx_grasp.config import TaskConfig, default_config, override
+from mjx_grasp.config import TaskConfig
 
 
 @dataclasses.dataclass
@@ -28,13 +28,7 @@ class CpuTwin:
     """One PandaLift episode at a time in C MuJoCo, bit-for-bit the same rules as the MJX env."""
 
     def __init__(self, config: TaskConfig | None = None, overrides: Mapping[str, Any] | None = None):
-        config = config if config is not None else default_config()
-        self.config = override(config, overrides or {})
-        self.model = scene.load_model(
-            self.config.object, self.config.object_xml, self.config.sim_dt, self.config.objects
-        )
-        self.ids = scene.SceneIds.from_model(self.model)
-        self.rules = task.TaskRules(self.config, self.ids)
+        self.config, self.model, self.ids, self.rules = task.build(config, overrides)
         self.data = mujoco.MjData(self.model)
 
     def set_state(self, qpos: np.ndarray, qvel: np.ndarray | None = None,

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from mjx_grasp import scene
-from mjx_grasp.config import TaskConfig
+from mjx_grasp.config import TaskConfig, default_config, override
 
 #: (name, size) in order. 36 proprioceptive numbers, then 10 about the object.
 OBSERVATION_LAYOUT = (
@@ -227,6 +227,17 @@ class TaskRules:
         x0, x1, y0, y1 = scene.TABLE_EXTENT
         off_table = (x < x0) | (x > x1) | (y < y0) | (y > y1) | (z < -0.05)
         return bad | off_table
+
+
+def build(config: TaskConfig | None = None, overrides=None):
+    """What both simulators start from: (resolved config, compiled MjModel, SceneIds, TaskRules).
+
+    `overrides` (dotted names) make a new config for this caller only.
+    """
+    config = override(config if config is not None else default_config(), overrides or {})
+    model = scene.load_model(config.object, config.object_xml, config.sim_dt, config.objects)
+    ids = scene.SceneIds.from_model(model)
+    return config, model, ids, TaskRules(config, ids)
 
 
 def quat_mul(a, b, xp):

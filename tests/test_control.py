@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_grasp import replay, scene
+from mjx_grasp import replay
 from mjx_grasp.task import REST_ACTION
 
 KV = np.array([8.0, 7.0, 6.0, 4.0, 2.0, 0.5, 0.1])
@@ -56,7 +56,6 @@ def test_torques_are_clipped_to_the_datasheet_limits(twin, monkeypatch):
     qvel = np.zeros(twin.model.nv)
     qvel[0], qvel[6] = -20.0, -200.0
     twin.set_state(twin.ids.home_qpos, qvel)
-    twin.rules  # the same rules object drives both simulators
     twin.step(np.array([1, 0, 0, 0, 0, 0, 1, -1], dtype=np.float32))
     ctrl = seen[0][0]
     assert ctrl[0] == pytest.approx(87.0)

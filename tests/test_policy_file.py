@@ -1,7 +1,5 @@
 """The policy file: NumpyPolicy equals Brax's deterministic inference; the format is checked."""
 
-import json
-
 import jax
 import numpy as np
 import pytest
@@ -14,7 +12,6 @@ from mjx_grasp.policy_file import NumpyPolicy, PolicyFileError
 def _random_brax_params(seed=0):
     """Brax PPO params of the paper's networks, randomly initialised, with a non-trivial normaliser."""
     from brax.training.acme import running_statistics, specs
-    from brax.training.agents.ppo import networks as ppo_networks
 
     factory = training.network_factory(training.PPOConfig())
     nets = factory(task.OBSERVATION_SIZE, task.ACTION_SIZE,

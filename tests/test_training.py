@@ -10,7 +10,7 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_grasp import compat, policy_file, training
+from mjx_grasp import compat, training
 from mjx_grasp.config import default_config, override
 
 ROOT = Path(__file__).resolve().parent.parent
