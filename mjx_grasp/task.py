@@ -182,7 +182,7 @@ class TaskRules:
         return xp.where(xp.isfinite(obs), obs, 0.0)
 
     # ---- reward, success, termination --------------------------------------------------------
-    def reward_terms(self, data, action, xp) -> dict[str, Any]:
+    def reward_terms(self, data, action, xp) -> tuple[dict[str, Any], dict[str, Any]]:
         """The paper's two-phase reward as named, weighted terms (their sum is the reward).
 
         Also returns the indicators "lifting" (phase), "grasped" (both fingers touch) and "lifted".
@@ -223,7 +223,8 @@ class TaskRules:
     def terminated(self, data, xp):
         """End early on a non-finite state or when the object has left the table."""
         bad = ~(xp.all(xp.isfinite(data.qpos)) & xp.all(xp.isfinite(data.qvel)))
-        x, y, z = self.object_pos(data, xp)[0], self.object_pos(data, xp)[1], self.object_pos(data, xp)[2]
+        pos = self.object_pos(data, xp)
+        x, y, z = pos[0], pos[1], pos[2]
         x0, x1, y0, y1 = scene.TABLE_EXTENT
         off_table = (x < x0) | (x > x1) | (y < y0) | (y > y1) | (z < -0.05)
         return bad | off_table
