@@ -167,12 +167,10 @@ def train_main(argv: Sequence[str] | None = None) -> int:
         fail(prog, "--resume and --init-from cannot be combined")
     try:
         if args.resume:
-            if ppo_over or task_over:
-                # Only the step budget may change on resume; the rest is the run's own config.
-                extra = set(ppo_over) - {"num_timesteps"}
-                if extra or task_over:
-                    fail(prog, "--resume continues a run with its saved config; only "
-                               "--num_timesteps may be given")
+            # Only the step budget may change on resume; the rest is the run's own config.
+            if set(ppo_over) - {"num_timesteps"} or task_over:
+                fail(prog, "--resume continues a run with its saved config; only "
+                           "--num_timesteps may be given")
             saved, _ = training.load_run_config(args.resume)
             if "num_timesteps" in ppo_over:
                 config = training.run_config_from_overrides(saved, ppo_over, {})
@@ -192,14 +190,6 @@ def train_main(argv: Sequence[str] | None = None) -> int:
             config = training.run_config_from_overrides(base, ppo_over, task_over)
             run_dir = Path(args.run_dir or _default_run_dir())
             config, start, restore = training.prepare_run(run_dir, config, init_from=args.init_from)
-            import jax as _jax
-
-            training.validate(config.ppo, config.task, _jax.local_device_count(),
-                              _jax.process_count())
-            # Building the task checks the object choice before anything compiles.
-            from mjx_grasp import scene
-
-            scene.load_model(config.task.object, config.task.object_xml)
     except (training.ConfigError, ValueError) as err:
         fail(prog, str(err))
     if not args.resume and preset:

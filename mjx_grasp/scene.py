@@ -240,8 +240,6 @@ def load_model(
     objects: tuple[str, ...] = (),
 ) -> mujoco.MjModel:
     """Compile the training scene with the chosen object(s). Raises SceneError on a bad object."""
-    for name in objects:
-        object_xml_path(name)  # unknown names fail here, with the list of known ones
     spec = build_spec(obj, object_xml, tuple(objects))
     try:
         model = spec.compile()

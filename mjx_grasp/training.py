@@ -338,8 +338,9 @@ def prepare_run(
     resume: bool = False,
     init_from: str | Path | None = None,
 ) -> tuple[RunConfig, int, Path | None]:
-    """Check everything that can be checked before compiling: returns (config, start step,
-    checkpoint to restore). Raises ConfigError with a one-line message."""
+    """Check everything that can be checked before compiling (settings, devices, objects) and
+    before anything is written: returns (config, start step, checkpoint to restore). Raises
+    ConfigError with a one-line message."""
     run_dir = Path(run_dir)
     restore = None
     start_step = 0
@@ -358,7 +359,13 @@ def prepare_run(
             restore = latest_checkpoint(init_from)
             if restore is None:
                 raise ConfigError(f"no Brax checkpoint found at {init_from}")
-    validate(config.ppo, config.task)
+    validate(config.ppo, config.task, jax.local_device_count(), jax.process_count())
+    from mjx_grasp import scene
+
+    try:  # the object choice, checked by building the scene once
+        scene.load_model(config.task.object, config.task.object_xml, objects=config.task.objects)
+    except scene.SceneError as err:
+        raise ConfigError(str(err)) from None
     if start_step >= config.ppo.num_timesteps:
         raise ConfigError(f"{run_dir} already reached {start_step} of "
                           f"{config.ppo.num_timesteps} steps: raise --num_timesteps to go on")
@@ -382,7 +389,6 @@ def train(
     run_dir = Path(run_dir)
     config, start_step, restore = prepare_run(run_dir, config, resume, init_from)
     ppo, task_cfg = config.ppo, config.task
-    validate(ppo, task_cfg, jax.local_device_count(), jax.process_count())
     # With several processes (jax.distributed), the first one writes the run's files; Brax runs the
     # evaluations and callbacks there too.
     lead = jax.process_index() == 0
@@ -559,5 +565,3 @@ def run_config_from_overrides(
     except ValueError as err:
         raise ConfigError(str(err)) from None
 
-
-os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")

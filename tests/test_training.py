@@ -105,6 +105,7 @@ def _cli(*args, cwd=ROOT):
     (["--num_envs", "6", "--batch_size", "4", "--num_minibatches", "2"], "must be a multiple of num_envs"),
     (["--num_envs", "many"], "num_envs: expected int"),
     (["--task.object", "banana"], "unknown object 'banana'"),
+    (["--task.objects", "cube,banana"], "unknown object 'banana'"),
     (["--task.reward.nope", "1"], "unrecognized arguments"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, message):
