@@ -115,16 +115,8 @@ def mjx_success_rates(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0)
 
     from mjx_grasp.env import PandaLift
 
-    params = [(jp.asarray(k), jp.asarray(b)) for k, b in zip(policy.kernels, policy.biases)]
-    mean, std = jp.asarray(policy.obs_mean), jp.asarray(policy.obs_std)
-
     def act(obs):
-        x = (obs - mean) / std
-        for i, (k, b) in enumerate(params):
-            x = x @ k + b
-            if i < len(params) - 1:
-                x = jax.nn.relu(x) if policy.activation == "relu" else jp.tanh(x)
-        return jp.tanh(x[..., : policy.action_size])
+        return policy(obs, jp)
 
     envs: dict[tuple, Any] = {}
     rates = []

@@ -25,10 +25,12 @@ import numpy as np
 
 FORMAT = "mjx_grasp_policy"
 VERSION = 1
+#: Hidden-layer activations, written for any array module `xp` (numpy for replay, jax.numpy for
+#: batched MJX evaluation).
 ACTIVATIONS = {
-    "relu": lambda x: np.maximum(x, 0.0),
-    "tanh": np.tanh,
-    "swish": lambda x: x / (1.0 + np.exp(-x)),
+    "relu": lambda x, xp: xp.maximum(x, 0.0),
+    "tanh": lambda x, xp: xp.tanh(x),
+    "swish": lambda x, xp: x / (1.0 + xp.exp(-x)),
 }
 
 
@@ -92,18 +94,19 @@ class NumpyPolicy:
         if self.kernels[-1].shape[1] % 2:
             raise PolicyFileError(f"{path}: the last layer must give a mean and a std per action")
 
-    def logits(self, obs: np.ndarray) -> np.ndarray:
-        x = (np.asarray(obs, dtype=np.float32) - self.obs_mean) / self.obs_std
+    def logits(self, obs, xp=np):
+        x = (xp.asarray(obs, dtype=xp.float32) - self.obs_mean) / self.obs_std
         act = ACTIVATIONS[self.activation]
         for i, (k, b) in enumerate(zip(self.kernels, self.biases)):
             x = x @ k + b
             if i < len(self.kernels) - 1:
-                x = act(x)
+                x = act(x, xp)
         return x
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """(..., 46) observations -> (..., 8) actions in [-1, 1]: tanh of the Gaussian mean."""
-        return np.tanh(self.logits(obs)[..., : self.action_size])
+    def __call__(self, obs, xp=np):
+        """(..., 46) observations -> (..., 8) actions in [-1, 1]: tanh of the Gaussian mean.
+        `xp` is the array module (jax.numpy runs it inside jitted MJX rollouts)."""
+        return xp.tanh(self.logits(obs, xp)[..., : self.action_size])
 
     def check_task(self, observation_size: int, action_size: int) -> None:
         """PolicyFileError unless the policy fits a task with these sizes."""
