@@ -106,10 +106,11 @@ def summarize(trials: Sequence[Trial]) -> dict[str, Any]:
 
 # ---- the same cases in batched MJX ------------------------------------------------------------------
 
-def mjx_success_rates(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0) -> list[float]:
-    """Each case's success rate in MJX: the same start states (drawn by the CPU twin's code with the
-    same seeds), the same policy, all trials of a case in one batch. One compiled program per
-    object scene."""
+def mjx_trials(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0) -> list[dict[str, np.ndarray]]:
+    """Each case's trials replayed in MJX: the same start states (drawn by the CPU twin's code with
+    the same seeds), the same policy, all trials of a case in one batch. One compiled program per
+    object scene. Per case, arrays over its trials: "success" (at the episode's last step, as
+    run_trial counts it), "max_lift" and "final_grip_to_object" (m)."""
     import jax
     import jax.numpy as jp
 
@@ -119,7 +120,7 @@ def mjx_success_rates(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0)
         return policy(obs, jp)
 
     envs: dict[tuple, Any] = {}
-    rates = []
+    results = []
     for case in cases:
         config = case_config(policy, case)
         key = (config.object, config.object_xml)
@@ -127,21 +128,33 @@ def mjx_success_rates(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0)
             env = PandaLift(override(config, {"joint_noise": 0.0, "object_offset": (0.0, 0.0)}))
 
             def rollout(qpos, env=env):
+                rules = env.rules
                 data = jax.vmap(env.reset_data)(qpos)
                 state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), qpos.shape[0]))
                 state = state.replace(pipeline_state=data,
-                                      obs=jax.vmap(lambda d: env.rules.observation(d, jp))(data))
+                                      obs=jax.vmap(lambda d: rules.observation(d, jp))(data))
+                start_z = data.userdata[:, scene.USERDATA_OBJECT_START_Z]
+
+                def measure(d):
+                    obj = rules.object_pos(d, jp)
+                    return obj[2], jp.linalg.norm(rules.grip_pos(d) - obj)
 
                 def body(carry, _):
-                    s, done, ok = carry
+                    s, done, ok, lift, dist = carry
                     s = jax.vmap(env.step)(s, act(s.obs))
-                    ok = jp.where(done > 0, ok, s.metrics["success"])
-                    return (s, jp.maximum(done, s.done), ok), None
+                    z, d = jax.vmap(measure)(s.pipeline_state)
+                    # once an episode is done, its record stays as it was at its last step
+                    live = done == 0
+                    ok = jp.where(live, s.metrics["success"], ok)
+                    lift = jp.where(live, jp.maximum(lift, z - start_z), lift)
+                    dist = jp.where(live, d, dist)
+                    return (s, jp.maximum(done, s.done), ok, lift, dist), None
 
                 zeros = jp.zeros(qpos.shape[0])
-                (_, _, ok), _ = jax.lax.scan(body, (state, zeros, zeros), None,
-                                             length=env.config.episode_length)
-                return ok
+                carry = (state, zeros, zeros, zeros, zeros)
+                (_, _, ok, lift, dist), _ = jax.lax.scan(body, carry, None,
+                                                         length=env.config.episode_length)
+                return ok, lift, dist
 
             envs[key] = jax.jit(rollout)
         twin = CpuTwin(config)
@@ -149,9 +162,14 @@ def mjx_success_rates(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0)
         for i in range(case.trials):
             twin.reset(np.random.default_rng(seed + i))
             starts.append(np.array(twin.data.qpos, dtype=np.float32))
-        ok = np.asarray(envs[key](jp.asarray(np.stack(starts))))
-        rates.append(float(ok.mean()))
-    return rates
+        ok, lift, dist = (np.asarray(a) for a in envs[key](jp.asarray(np.stack(starts))))
+        results.append({"success": ok > 0.5, "max_lift": lift, "final_grip_to_object": dist})
+    return results
+
+
+def mjx_success_rates(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0) -> list[float]:
+    """Each case's success rate in batched MJX (see mjx_trials)."""
+    return [float(r["success"].mean()) for r in mjx_trials(policy, cases, seed)]
 
 
 # ---- the paper's protocol ---------------------------------------------------------------------------

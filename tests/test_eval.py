@@ -113,3 +113,17 @@ def test_a_policy_of_the_wrong_size_is_refused(policy_path, tmp_path):
     arrays["bias_2"] = arrays["bias_2"][:12]
     np.savez(tmp_path / "six.npz", **arrays)
     assert "gives 6 actions" in _bad(tmp_path, "--policy", tmp_path / "six.npz")
+
+
+def test_mjx_replay_of_a_case_matches_the_cpu_replay(policy_path):
+    """eval.py --mjx: the same start states (the CPU twin's draws) replayed in batched MJX end
+    where the CPU replay ends, trial by trial (MJX float32 against MuJoCo float64, 40 steps)."""
+    policy = policy_file.NumpyPolicy.load(policy_path)
+    case = evaluation.Case("noise and offset", joint_noise=0.02, object_offset=(0.0, 0.08), trials=2)
+    cpu = evaluation.run_case(policy, case)
+    [mjx] = evaluation.mjx_trials(policy, [case])
+    cpu_dist = [t.final_grip_to_object for t in cpu]
+    assert abs(cpu_dist[0] - cpu_dist[1]) > 1e-2  # the seeds' start states differ, and reach MJX
+    np.testing.assert_allclose(mjx["final_grip_to_object"], cpu_dist, atol=2e-3)
+    np.testing.assert_allclose(mjx["max_lift"], [t.max_lift for t in cpu], atol=2e-3)
+    assert list(mjx["success"]) == [t.success for t in cpu]
