@@ -162,6 +162,24 @@ def test_every_table_one_object_loads_in_place_of_the_cube(name):
     mjx.put_model(model)  # every object has MJX collision routines
 
 
+def test_all_table_one_objects_share_one_mjx_scene_without_touching_each_other():
+    """Randomised object choice puts the four objects in one scene; they touch the hand and the
+    table, never each other (MJX has no cylinder-box routine, and parked objects need no checks)."""
+    from mujoco import mjx
+
+    model = scene.load_model(objects=scene.OBJECTS)
+    mjx.put_model(model)
+    object_geoms = [i for i in range(model.ngeom) if model.geom_bodyid[i] in
+                    {model.body(f"object{k}").id for k in range(len(scene.OBJECTS))}]
+    for i in object_geoms:
+        for j in object_geoms:
+            assert not (model.geom_contype[i] & model.geom_conaffinity[j])
+        for other in ("left_pad", "right_pad", "palm", "table"):
+            j = model.geom(other).id
+            assert (model.geom_contype[i] & model.geom_conaffinity[j]) or (
+                model.geom_contype[j] & model.geom_conaffinity[i])
+
+
 def test_bad_object_input_is_a_scene_error(tmp_path):
     with pytest.raises(scene.SceneError, match="unknown object"):
         scene.load_model("banana")

@@ -6,9 +6,9 @@
     <body name="object" pos="0 0 0.015">
       <freejoint name="object_joint"/>
       <geom name="object_geom" type="capsule" fromto="-0.05 0 0 0.05 0 0" size="0.015" mass="0.06"
-            rgba="0.9 0.7 0.1 1" contype="1" conaffinity="3" condim="3" friction="1 0.005 0.0001"/>
+            rgba="0.9 0.7 0.1 1" contype="0" conaffinity="3" condim="3" friction="1 0.005 0.0001"/>
       <geom name="object_shaft" type="capsule" fromto="0.05 0 -0.011 0.15 0 -0.011" size="0.004" mass="0.03"
-            rgba="0.7 0.7 0.75 1" contype="1" conaffinity="3" condim="3" friction="1 0.005 0.0001"/>
+            rgba="0.7 0.7 0.75 1" contype="0" conaffinity="3" condim="3" friction="1 0.005 0.0001"/>
     </body>
   </worldbody>
 </mujoco>
