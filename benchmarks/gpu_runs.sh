@@ -4,7 +4,8 @@
 #   paper:      the paper's setup (fixed start, nominal cube, 600-step episodes, 2 substeps) and
 #               its reward as written (r_dist = 1 - tanh(d)); it gets 40% of the time, the share it
 #               frees goes to the others
-#   nominal:    the same task with r_dist = 1 - tanh(2.5 d)
+#   nominal:    the same task with r_dist = 1 - tanh(2.5 d) and the lift ramp (reward.lift 2: up
+#               to 2 while grasped, rising with the object to the success height)
 #   randomized: as nominal, plus object position +-10 cm, joint noise 2%, the four Table I objects
 # All three with PPO settings of MuJoCo Playground's Panda pick task (learning rate 1e-3, discount
 # 0.97, entropy cost 2e-2, 8 updates a batch); on CPU the trainer's defaults learnt slower.
@@ -35,8 +36,8 @@ launch() {  # name seconds args...
   timeout -s TERM -k 60 "$limit" python3 train.py --run-dir "/tmp/$name" "${common[@]}" "$@" > "$OUT/$name.log" 2>&1 &
 }
 launch paper "$((seconds * 2 / 5))" --task.reward.dist_scale 1 "${playground[@]}"
-launch nominal "$seconds" --task.reward.dist_scale 2.5 "${playground[@]}"
-launch randomized "$seconds" --task.reward.dist_scale 2.5 "${playground[@]}" "${randomized[@]}"
+launch nominal "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2 "${playground[@]}"
+launch randomized "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2 "${playground[@]}" "${randomized[@]}"
 wait
 for name in paper nominal randomized; do
   # one archive a run (what comes back is at most 8 files): its files, checkpoints and log

@@ -36,6 +36,10 @@ class RewardConfig:
     grasp: float = 0.5  # both fingers touch the object
     success: float = 2.0  # object higher than its start by lift_height
     lift_height: float = 0.1
+    # Not in the paper: while grasped in the lifting phase, lift * clip(rise / lift_height, 0, 1),
+    # a ramp up to the success height. The paper's reward has nothing between holding the object
+    # (0.5) and holding it 10 cm up (2): off (0) by default, as written.
+    lift: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

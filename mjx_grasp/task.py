@@ -37,7 +37,7 @@ OBSERVATION_SIZE = sum(n for _, n in OBSERVATION_LAYOUT)
 ACTION_SIZE = 8  # 7 joint velocities, 1 gripper (negative opens)
 #: The policy action that means "stand still, gripper open": the start of the first interpolation.
 REST_ACTION = np.array([0.0] * 7 + [-1.0])
-REWARD_TERMS = ("dist", "vel", "grip", "grasp", "success")
+REWARD_TERMS = ("dist", "vel", "grip", "grasp", "lift", "success")
 
 
 def observation_slices() -> dict[str, slice]:
@@ -197,7 +197,8 @@ class TaskRules:
         left, right = self.finger_contacts(data, xp)
         grasped = left & right
         start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
-        lifted = self.object_pos(data, xp)[2] > start_z + r.lift_height
+        rise = self.object_pos(data, xp)[2] - start_z
+        lifted = rise > r.lift_height
         terms = {
             "dist": xp.where(lifting, r.lift_dist, r.reach_dist) * r_dist,
             "vel": xp.where(lifting, r.lift_vel, r.reach_vel) * r_vel,
@@ -205,6 +206,8 @@ class TaskRules:
                 lifting, r.lift_grip * xp.maximum(a_g, 0.0), r.reach_grip * xp.maximum(-a_g, 0.0)
             ),
             "grasp": xp.where(lifting & grasped, r.grasp, 0.0),
+            "lift": xp.where(lifting & grasped,
+                             r.lift * xp.clip(rise / r.lift_height, 0.0, 1.0), 0.0),
             "success": xp.where(lifting & lifted, r.success, 0.0),
         }
         flags = {"lifting": lifting, "grasped": grasped, "lifted": lifted}

@@ -96,6 +96,24 @@ def test_success_when_held_ten_centimetres_above_the_start(twin):
     assert twin.rules.success(data, np)
 
 
+def test_lift_ramp_is_off_as_written_and_rises_to_the_success_height_when_on():
+    """reward.lift (not in the paper, 0 by default): lift * clip(rise / 10 cm, 0, 1) while grasped."""
+    twin = replay.CpuTwin(overrides={"reward.lift": 2.0})
+    grip_z = 0.48688
+    for rise, ramp in ((0.0, 0.0), (0.04, 0.8), (0.1 + 1e-3, 2.0), (0.3, 2.0)):
+        data = _state(twin, [0, 0, 0], fingers=0.029, start_z=grip_z - rise)
+        _, terms, flags = _reward(twin, data, 1.0)
+        assert flags["grasped"]
+        assert terms["lift"] == pytest.approx(ramp, abs=1e-4)
+    # Not grasped (fingers open): no ramp, whatever the height.
+    _, terms, _ = _reward(twin, _state(twin, [0, 0, 0], fingers=0.04, start_z=0.03), 1.0)
+    assert terms["lift"] == 0.0
+    # As written: the term is there (logged) and always 0.
+    as_written = replay.CpuTwin()
+    _, terms, _ = _reward(as_written, _state(as_written, [0, 0, 0], fingers=0.029, start_z=0.3), 1.0)
+    assert terms["lift"] == 0.0
+
+
 def test_lifted_without_a_grasp_is_not_success(twin):
     # The cube high up beside the open fingers: rewarded as lifted (the paper's r_success needs only
     # the height), but success needs both fingers on it.
