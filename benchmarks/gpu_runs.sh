@@ -7,8 +7,8 @@
 #   nominal:    the same task with r_dist = 1 - tanh(2.5 d) and the lift ramp (reward.lift 2: up
 #               to 2 while grasped, rising with the object to the success height)
 #   randomized: as nominal, plus object position +-10 cm, joint noise 2%, the four Table I objects
-# All three with PPO settings of MuJoCo Playground's Panda pick task (learning rate 1e-3, discount
-# 0.97, entropy cost 2e-2, 8 updates a batch); on CPU the trainer's defaults learnt slower.
+# All three with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
+# learning rate 1e-3, discount 0.97, entropy cost 2e-2, 8 updates a batch).
 # Each stops at 95% success of deterministic evaluation episodes or after SECONDS (SIGTERM: it
 # writes its summary and keeps its last checkpoint once the jitted epoch in flight returns; KILL a
 # minute later). One archive a run comes back in $OUT.
@@ -28,16 +28,15 @@ export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_MEM_FRACTION=0.30
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
 python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)" | tee -a "$OUT/gpu.txt"
 common=(--no-progress --num_envs 4096 --num_timesteps 100000000 --num_evals 100 --target_success 0.95)
-playground=(--learning_rate 1e-3 --discounting 0.97 --entropy_cost 2e-2 --num_updates_per_batch 8)
 randomized=(--num_resets_per_eval 1 --task.object_xy_range 0.1,0.1 --task.joint_noise 0.02
             --task.objects cube,small_cube,cylinder,screwdriver)
 launch() {  # name seconds args...
   local name=$1 limit=$2; shift 2
   timeout -s TERM -k 60 "$limit" python3 train.py --run-dir "/tmp/$name" "${common[@]}" "$@" > "$OUT/$name.log" 2>&1 &
 }
-launch paper "$((seconds * 2 / 5))" --task.reward.dist_scale 1 "${playground[@]}"
-launch nominal "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2 "${playground[@]}"
-launch randomized "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2 "${playground[@]}" "${randomized[@]}"
+launch paper "$((seconds * 2 / 5))" --task.reward.dist_scale 1
+launch nominal "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2
+launch randomized "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2 "${randomized[@]}"
 wait
 for name in paper nominal randomized; do
   # one archive a run (what comes back is at most 8 files): its files, checkpoints and log

@@ -42,14 +42,17 @@ class PPOConfig:
     num_envs: int = 4096
     num_eval_envs: int = 128
     num_evals: int = 25  # evaluations (deterministic episodes) spread over the run
-    learning_rate: float = 3e-4
-    entropy_cost: float = 1e-2
-    discounting: float = 0.99  # at 250 Hz: a horizon of about 100 steps (0.4 s)
+    # learning rate, entropy cost, discount and updates per batch: MuJoCo Playground's settings for
+    # its MJX Panda pick task. On CPU (32 envs, one seed each) they reached the lifting phase in
+    # 1.5M steps where Brax's usual 3e-4 / 1e-2 / 0.99 / 4 had not in 4M (README, "Status").
+    learning_rate: float = 1e-3
+    entropy_cost: float = 2e-2
+    discounting: float = 0.97  # at 250 Hz: a horizon of about 33 steps (0.13 s); the reward is dense
     gae_lambda: float = 0.95
     unroll_length: int = 10
     batch_size: int = 512
     num_minibatches: int = 32
-    num_updates_per_batch: int = 4
+    num_updates_per_batch: int = 8
     clipping_epsilon: float = 0.2  # the paper's epsilon
     reward_scaling: float = 1.0
     max_grad_norm: float = 1.0
