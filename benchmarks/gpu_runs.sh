@@ -4,7 +4,7 @@
 #   nominal:    the paper's setup (fixed start, nominal cube, 600-step episodes, 2 substeps) with
 #               r_dist = 1 - tanh(2.5 d) and the lift ramp (reward.lift 2: up to 2 while grasped,
 #               rising with the object to the success height)
-#   paper:      (with RUNS="paper nominal randomized") the same task with the paper's reward as
+#   paper:      (only when named in RUNS, e.g. RUNS="paper nominal randomized") the same task with the paper's reward as
 #               written (r_dist = 1 - tanh(d), no ramp); it gets 40% of the time
 #   randomized: as nominal, plus object position +-10 cm, joint noise 2%, the four Table I objects
 # All with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
@@ -35,9 +35,10 @@ launch() {  # name seconds args...
   timeout -s TERM -k 60 "$limit" python3 train.py --run-dir "/tmp/$name" "${common[@]}" "$@" > "$OUT/$name.log" 2>&1 &
 }
 runs=${RUNS:-nominal randomized}
-[[ " $runs " == *" paper "* ]] && launch paper "$((seconds * 2 / 5))" --task.reward.dist_scale 1
-launch nominal "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2
-launch randomized "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2 "${randomized[@]}"
+has() { [[ " $runs " == *" $1 "* ]]; }
+has paper && launch paper "$((seconds * 2 / 5))" --task.reward.dist_scale 1
+has nominal && launch nominal "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2
+has randomized && launch randomized "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2 "${randomized[@]}"
 wait
 for name in $runs; do
   # one archive a run (what comes back is at most 8 files): its files, checkpoints and log
