@@ -7,6 +7,8 @@ CPU twin (replay.py).
 
 from __future__ import annotations
 
+import contextlib
+import io
 from typing import Any, Mapping
 
 from mjx_grasp import xla
@@ -15,8 +17,12 @@ xla.configure_for_cpu()
 
 import jax  # noqa: E402  (after the XLA flags are set)
 import jax.numpy as jp  # noqa: E402
-from brax.envs.base import Env, State  # noqa: E402
-from mujoco import mjx  # noqa: E402
+
+# mujoco.mjx prints "Failed to import warp" to stdout when its optional Warp backend is absent:
+# that would land in eval.py's tables and JSON.
+with contextlib.redirect_stdout(io.StringIO()):
+    from mujoco import mjx  # noqa: E402
+    from brax.envs.base import Env, State  # noqa: E402
 
 from mjx_grasp import scene, task  # noqa: E402
 from mjx_grasp.config import TaskConfig

@@ -127,3 +127,12 @@ def test_mjx_replay_of_a_case_matches_the_cpu_replay(policy_path):
     np.testing.assert_allclose(mjx["final_grip_to_object"], cpu_dist, atol=2e-3)
     np.testing.assert_allclose(mjx["max_lift"], [t.max_lift for t in cpu], atol=2e-3)
     assert list(mjx["success"]) == [t.success for t in cpu]
+
+
+def test_the_shipped_policy_lifts_the_nominal_cube_in_cpu_mujoco():
+    """policies/panda_lift.npz (see policies/panda_lift.md) replayed by plain `python eval.py`."""
+    out = _eval("--trials", 1, "--json")
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["success_rate"] == 1.0
+    assert report["per_trial"][0]["max_lift"] > 0.1
