@@ -4,8 +4,9 @@
 #   nominal:    the paper's setup (fixed start, nominal cube, 600-step episodes, 2 substeps) with
 #               r_dist = 1 - tanh(2.5 d) and the lift ramp (reward.lift 2: up to 2 while grasped,
 #               rising with the object to the success height)
-#   paper:      (only when named in RUNS, e.g. RUNS="paper nominal randomized") the same task with the paper's reward as
-#               written (r_dist = 1 - tanh(d), no ramp); it gets 40% of the time
+#   paper:      only when named in RUNS (e.g. RUNS="paper nominal randomized"): the same task
+#               with the paper's reward as written (r_dist = 1 - tanh(d), no ramp); it gets 40%
+#               of the time
 #   randomized: as nominal, plus object position +-10 cm, joint noise 2%, the four Table I objects
 # All with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
 # learning rate 1e-3, discount 0.97, entropy cost 2e-2, 8 updates a batch).
@@ -43,8 +44,7 @@ wait
 for name in $runs; do
   # one archive a run (what comes back is at most 8 files): its files, checkpoints and log
   mkdir -p "/tmp/$name"
-  grep -v "import warp\|import mujoco_warp" "$OUT/$name.log" > "/tmp/$name/train.log" 2>/dev/null
-  rm -f "$OUT/$name.log"
+  mv "$OUT/$name.log" "/tmp/$name/train.log"
   tar czf "$OUT/$name.tgz" --exclude=tensorboard -C "/tmp/$name" . 2>/dev/null
   echo "== $name"; tail -2 "/tmp/$name/train.log"
 done

@@ -10,7 +10,7 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/$name-gpu.txt"
 python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)" | tee -a "$OUT/$name-gpu.txt"
-timeout -s TERM "$seconds" python3 train.py --run-dir "/tmp/$name" --no-progress "$@" 2>&1 | grep -v "import warp\|import mujoco_warp" | tail -15
+timeout -s TERM "$seconds" python3 train.py --run-dir "/tmp/$name" --no-progress "$@" 2>&1 | tail -15
 cd "/tmp/$name" || exit 1
 for f in config.json summary.json metrics.jsonl; do [ -f "$f" ] && cp "$f" "$OUT/$name-$f"; done
 tar czf "$OUT/$name-checkpoints.tgz" checkpoints

@@ -43,8 +43,9 @@ class PPOConfig:
     num_eval_envs: int = 128
     num_evals: int = 25  # evaluations (deterministic episodes) spread over the run
     # learning rate, entropy cost, discount and updates per batch: MuJoCo Playground's settings for
-    # its MJX Panda pick task. On CPU (32 envs, one seed each) they reached the lifting phase in
-    # 1.5M steps where Brax's usual 3e-4 / 1e-2 / 0.99 / 4 had not in 4M (README, "Status").
+    # its MJX Panda pick task. On CPU (one seed each) training episodes reached the lifting phase
+    # with them by 0.53M steps (dist_scale 2.5) and 1.27M (the paper's reward), where Brax's usual
+    # 3e-4 / 1e-2 / 0.99 / 4 had not by 1.50M and 4.26M (README, "Status").
     learning_rate: float = 1e-3
     entropy_cost: float = 2e-2
     discounting: float = 0.97  # at 250 Hz: a horizon of about 33 steps (0.13 s); the reward is dense
@@ -399,10 +400,12 @@ def train(
     jax.config.update("jax_default_matmul_precision", ppo.matmul_precision)
     enable_compile_cache()
 
+    # env first: it imports mujoco.mjx with its stdout message about the optional Warp backend
+    # silenced, so Brax's own import of it prints nothing into the run's log.
+    from mjx_grasp.env import PandaLift
+
     from brax.training.agents.ppo import checkpoint as ppo_checkpoint
     from brax.training.agents.ppo import train as ppo_train
-
-    from mjx_grasp.env import PandaLift
 
     if not lead:
         run_dir = run_dir / f"process-{jax.process_index()}"  # its own training-metric log only
