@@ -8,11 +8,15 @@
 #               with the paper's reward as written (r_dist = 1 - tanh(d), no ramp); it gets 40%
 #               of the time
 #   randomized: as nominal, plus object position +-10 cm, joint noise 2%, the four Table I objects
+#   randomized_ft: only when named in RUNS; the randomized task fine-tuned from the checkpoint
+#               INIT (carry it along, e.g. INIT=runs/init/000005017600 with carry [".whl",
+#               "runs/init"]): learning rate 3e-4, one 4096-env unroll per PPO iteration (batch
+#               256 x 16 minibatches), 512 evaluation envs
 # All with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
 # learning rate 1e-3, discount 0.97, entropy cost 2e-2, 8 updates a batch).
 # Each stops at 95% success of deterministic evaluation episodes or after SECONDS (SIGTERM: it
-# writes its summary and keeps its last checkpoint once the jitted epoch in flight returns; KILL a
-# minute later). One archive a run comes back in $OUT.
+# ends after the epoch in flight, its checkpoint and summary written; KILL a minute later). One
+# archive a run comes back in $OUT.
 # The wheels (.whl/, 50 MB; the tree sent is capped at 64 MiB), made here beforehand with:
 #   ../shared/device/wheels.sh absl-py==2.5.1 aiofiles==25.1.0 etils==1.15.0 humanize==4.17.0 \
 #     msgpack==1.2.4 prometheus_client==0.26.0 simplejson==4.3.0 tensorstore==0.1.87 uvloop==0.24.0 \
@@ -39,6 +43,9 @@ runs=${RUNS:-nominal randomized}
 has() { [[ " $runs " == *" $1 "* ]]; }
 has paper && launch paper "$((seconds * 2 / 5))" --task.reward.dist_scale 1
 has nominal && launch nominal "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2
+has randomized_ft && launch randomized_ft "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2 \
+  "${randomized[@]}" --init-from "${INIT:?INIT=CHECKPOINT for randomized_ft}" --learning_rate 3e-4 \
+  --batch_size 256 --num_minibatches 16 --num_eval_envs 512 --num_timesteps 60000000 --num_evals 30
 has randomized && launch randomized "$seconds" --task.reward.dist_scale 2.5 --task.reward.lift 2 "${randomized[@]}"
 wait
 for name in $runs; do

@@ -198,8 +198,14 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     print(f"train.py: run directory {run_dir}", file=sys.stderr)
     import signal
 
-    def _terminate(signum, frame):  # a time limit or a cluster stop: end like Ctrl-C, keep results
-        raise KeyboardInterrupt
+    def _terminate(signum, frame):
+        # A time limit or a cluster stop: the first SIGTERM ends the run after the epoch in flight
+        # (its checkpoint and summary written); a second one, like Ctrl-C, at once.
+        if training.stop_requested():
+            raise KeyboardInterrupt
+        training.request_stop()
+        print("train.py: stop requested (SIGTERM); ending after the epoch in flight "
+              "(a second SIGTERM ends it now)", file=sys.stderr)
 
     signal.signal(signal.SIGTERM, _terminate)
     try:

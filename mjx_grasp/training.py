@@ -16,6 +16,7 @@ import functools
 import json
 import math
 import os
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -129,8 +130,11 @@ def checkpoint_dir(run_dir: Path) -> Path:
 
 
 def latest_checkpoint(path: str | Path) -> Path | None:
-    """The newest Brax checkpoint under a run directory, a checkpoints/ folder, or the path itself."""
-    path = Path(path)
+    """The newest Brax checkpoint under a run directory, a checkpoints/ folder, or the path itself.
+
+    As an absolute path: orbax refuses to restore from a relative one.
+    """
+    path = Path(path).absolute()
     if (path / "ppo_network_config.json").is_file():
         return path
     for folder in (checkpoint_dir(path), path):
@@ -307,6 +311,23 @@ class _TargetReached(Exception):
     pass
 
 
+_stop_requested = threading.Event()
+
+
+def request_stop() -> None:
+    """Ask the running (or next) train() to end after the epoch in flight, its checkpoint saved.
+
+    For a SIGTERM handler: an exception raised at an arbitrary point can land inside one of the
+    host callbacks that Brax's jitted epoch makes, where XLA turns it into a runtime error and the
+    run ends without its summary. The request is acted on between epochs instead.
+    """
+    _stop_requested.set()
+
+
+def stop_requested() -> bool:
+    return _stop_requested.is_set()
+
+
 # ---- training ------------------------------------------------------------------------------------
 
 def enable_compile_cache() -> str | None:
@@ -472,9 +493,11 @@ def train(
 
             policy_file.export_params(run_dir / "policy.npz", params, task_cfg,
                                       training={"env_steps": total, "processes": jax.process_count()})
-            return
-        ppo_checkpoint.save(ckpt_dir, total, params, net_config)
-        state["last_ckpt"] = ckpt_dir / f"{total:012d}"
+        else:
+            ppo_checkpoint.save(ckpt_dir, total, params, net_config)
+            state["last_ckpt"] = ckpt_dir / f"{total:012d}"
+        if _stop_requested.is_set():
+            raise KeyboardInterrupt  # after the save, before this epoch's evaluation
 
     kwargs = dict(
         num_timesteps=remaining,
@@ -522,6 +545,7 @@ def train(
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (train.py turns it into this)
         interrupted = True
     finally:
+        _stop_requested.clear()
         timer.active = False
         logger.close()
     wall = time.time() - wall_start

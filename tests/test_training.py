@@ -72,11 +72,12 @@ def test_resume_continues_the_step_count(tiny_run):
     assert first.final_step in steps and steps[-1] == result.final_step > first.final_step
 
 
-def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path):
+def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path, monkeypatch):
     run_dir, _ = tiny_run
     start_params, start_ckpt = training.load_params(run_dir)
+    monkeypatch.chdir(run_dir.parent)  # a path as a user types it, relative to where they are
     result = training.train(tmp_path / "ft", tiny_config(object_offset=(0.0, 0.1)),
-                            init_from=run_dir, show_progress=False)
+                            init_from=run_dir.name, show_progress=False)
     saved = json.loads((tmp_path / "ft" / "config.json").read_text())
     assert saved["restored_from"] == str(start_ckpt)
     assert saved["task"]["object_offset"] == [0.0, 0.1]
@@ -85,6 +86,21 @@ def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path):
     # short run alone gave it.
     assert int(params[0].count) > int(start_params[0].count) > 0
     assert result.final_step >= 120
+
+
+def test_a_stop_request_ends_the_run_after_the_epoch_in_flight(tmp_path):
+    # What train.py's SIGTERM handler does: the run ends between epochs, not inside one, with that
+    # epoch's checkpoint and the run's summary written.
+    training.request_stop()
+    with pytest.raises(KeyboardInterrupt):
+        training.train(tmp_path / "stopped", tiny_config(), show_progress=False)
+    summary = json.loads((tmp_path / "stopped" / "summary.json").read_text())
+    # the first of two epochs (2 x 40-step updates), short of the 120 steps asked for
+    assert summary["interrupted"] and summary["final_step"] == 80
+    assert int(training.latest_checkpoint(tmp_path / "stopped").name) == 80
+    evals = [r for r in _records(tmp_path / "stopped") if r["kind"] == "eval"]
+    assert [r["step"] for r in evals] == [0]  # the stopped epoch's evaluation was skipped
+    assert not training.stop_requested()  # the next run starts afresh
 
 
 def test_device_put_replicated_for_brax_on_this_jax():
