@@ -14,6 +14,8 @@
 #               256 x 16 minibatches), 512 evaluation envs
 # All with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
 # learning rate 1e-3, discount 0.97, entropy cost 2e-2, 8 updates a batch).
+# RESUME=DIR (carried along): a run whose unpacked archive is DIR/NAME resumes from its newest
+# checkpoint instead of starting afresh (e.g. RESUME=runs/gpu1 with carry [".whl", "runs/gpu1"]).
 # Each stops at 95% success of deterministic evaluation episodes or after SECONDS (SIGTERM: it
 # ends after the epoch in flight, its checkpoint and summary written; KILL a minute later). One
 # archive a run comes back in $OUT.
@@ -37,7 +39,13 @@ randomized=(--num_resets_per_eval 1 --task.object_xy_range 0.1,0.1 --task.joint_
             --task.objects cube,small_cube,cylinder,screwdriver)
 launch() {  # name seconds args...
   local name=$1 limit=$2; shift 2
-  timeout -s TERM -k 60 "$limit" python3 train.py --run-dir "/tmp/$name" "${common[@]}" "$@" > "$OUT/$name.log" 2>&1 &
+  if [[ -d "${RESUME:-}/$name" ]]; then  # a run that came back from an earlier call goes on
+    cp -r "$RESUME/$name" "/tmp/$name" && rm -f "/tmp/$name/train.log"
+    set -- --resume "/tmp/$name" --num_timesteps 100000000 --no-progress
+  else
+    set -- --run-dir "/tmp/$name" "${common[@]}" "$@"
+  fi
+  timeout -s TERM -k 60 "$limit" python3 train.py "$@" > "$OUT/$name.log" 2>&1 &
 }
 runs=${RUNS:-nominal randomized}
 has() { [[ " $runs " == *" $1 "* ]]; }

@@ -132,6 +132,17 @@ def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, message):
     assert not (tmp_path / "run").exists()  # refused before anything was made or compiled
 
 
+def test_export_command_writes_the_policy_file_and_says_only_that(tiny_run, tmp_path):
+    from mjx_grasp import NumpyPolicy
+
+    run_dir, _ = tiny_run
+    out = _cli("export", str(run_dir), "-o", str(tmp_path / "p.npz"))
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines() == [f"wrote {tmp_path / 'p.npz'}"]
+    policy = NumpyPolicy.load(tmp_path / "p.npz")
+    assert policy(np.zeros(policy.observation_size)).shape == (policy.action_size,)
+
+
 def test_resume_without_a_checkpoint_is_refused(tmp_path):
     out = _cli("--resume", str(tmp_path))
     assert out.returncode == 2 and "not a run directory" in out.stderr
