@@ -134,7 +134,7 @@ def latest_checkpoint(path: str | Path) -> Path | None:
 
     As an absolute path: orbax refuses to restore from a relative one.
     """
-    path = Path(path).absolute()
+    path = Path(os.path.abspath(path))
     if (path / "ppo_network_config.json").is_file():
         return path
     for folder in (checkpoint_dir(path), path):
@@ -411,7 +411,7 @@ def train(
       Brax restores the observation normaliser and the policy and value params, not the optimiser
       state (brax#655): Adam's moments start from zero again in both cases.
     """
-    run_dir = Path(run_dir)
+    run_dir = Path(os.path.abspath(run_dir))  # orbax saves to absolute paths only
     config, start_step, restore = prepare_run(run_dir, config, resume, init_from)
     ppo, task_cfg = config.ppo, config.task
     # With several processes (jax.distributed), the first one writes the run's files; Brax runs the

@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -75,9 +76,10 @@ def test_resume_continues_the_step_count(tiny_run):
 def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path, monkeypatch):
     run_dir, _ = tiny_run
     start_params, start_ckpt = training.load_params(run_dir)
-    monkeypatch.chdir(run_dir.parent)  # a path as a user types it, relative to where they are
-    result = training.train(tmp_path / "ft", tiny_config(object_offset=(0.0, 0.1)),
-                            init_from=run_dir.name, show_progress=False)
+    # paths as a user types them, relative to where they are
+    monkeypatch.chdir(tmp_path)
+    result = training.train("ft", tiny_config(object_offset=(0.0, 0.1)),
+                            init_from=os.path.relpath(run_dir), show_progress=False)
     saved = json.loads((tmp_path / "ft" / "config.json").read_text())
     assert saved["restored_from"] == str(start_ckpt)
     assert saved["task"]["object_offset"] == [0.0, 0.1]
