@@ -41,7 +41,7 @@ launch() {  # name seconds args...
   local name=$1 limit=$2; shift 2
   if [[ -d "${RESUME:-}/$name" ]]; then  # a run that came back from an earlier call goes on
     cp -r "$RESUME/$name" "/tmp/$name" && rm -f "/tmp/$name/train.log"
-    set -- --resume "/tmp/$name" --num_timesteps 100000000 --no-progress
+    set -- --resume "/tmp/$name" --no-progress  # with its own saved config and step budget
   else
     set -- --run-dir "/tmp/$name" "${common[@]}" "$@"
   fi

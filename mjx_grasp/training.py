@@ -496,7 +496,7 @@ def train(
         else:
             ppo_checkpoint.save(ckpt_dir, total, params, net_config)
             state["last_ckpt"] = ckpt_dir / f"{total:012d}"
-        if _stop_requested.is_set():
+        if stop_requested():
             raise KeyboardInterrupt  # after the save, before this epoch's evaluation
 
     kwargs = dict(
@@ -542,7 +542,7 @@ def train(
         make_policy, params, _ = ppo_train.train(environment=env, **kwargs)
     except _TargetReached:
         stopped_early = True
-    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (train.py turns it into this)
+    except KeyboardInterrupt:  # Ctrl-C, or a stop request (train.py's SIGTERM handler)
         interrupted = True
     finally:
         _stop_requested.clear()
