@@ -328,6 +328,16 @@ def stop_requested() -> bool:
     return _stop_requested.is_set()
 
 
+def evals_left(ppo: PPOConfig, start_step: int) -> int:
+    """Evaluations for the steps a run has left: those of its budget, spaced as they were planned.
+
+    Brax spreads num_evals evenly over the steps it is given, so a resumed run given the full count
+    would evaluate more densely, with a different (newly compiled) epoch.
+    """
+    remaining = ppo.num_timesteps - start_step
+    return max(1, round(ppo.num_evals * remaining / ppo.num_timesteps))
+
+
 # ---- training ------------------------------------------------------------------------------------
 
 def enable_compile_cache() -> str | None:
@@ -521,7 +531,7 @@ def train(
         # + the evaluation Brax runs before training. Not with several processes: only process 0
         # evaluates, and the others would wait for it at their first collective longer than CPU
         # (gloo) collectives allow (30 s).
-        num_evals=ppo.num_evals + (1 if jax.process_count() == 1 else 0),
+        num_evals=evals_left(ppo, start_step) + (1 if jax.process_count() == 1 else 0),
         eval_env=eval_env,
         num_eval_envs=ppo.num_eval_envs,
         deterministic_eval=ppo.deterministic_eval,

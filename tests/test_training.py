@@ -73,6 +73,14 @@ def test_resume_continues_the_step_count(tiny_run):
     assert first.final_step in steps and steps[-1] == result.final_step > first.final_step
 
 
+def test_a_resumed_run_keeps_its_evaluation_spacing():
+    ppo = training.PPOConfig(num_timesteps=100_000_000, num_evals=25)
+    assert training.evals_left(ppo, 0) == 25
+    # five epochs of 98 iterations x 40,960 env steps done: 79.9M steps left, 20 evaluations
+    assert training.evals_left(ppo, 5 * 98 * 40_960) == 20
+    assert training.evals_left(ppo, 99_000_000) == 1  # one at the end, however little is left
+
+
 def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path, monkeypatch):
     run_dir, _ = tiny_run
     start_params, start_ckpt = training.load_params(run_dir)
