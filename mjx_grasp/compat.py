@@ -1,8 +1,11 @@
-"""Keeping brax 0.14.2 working on jax >= 0.10.
+"""Keeping brax 0.14.2 working (and compiling once) on jax >= 0.10.
 
 brax 0.14.2's PPO trainer calls `jax.device_put_replicated`, which jax 0.10 removed (brax#671; the
 upstream fix is unreleased). `patch_brax()` provides it: the same result (a leading axis of len(devices), one
 copy per device) that `jax.pmap`, which brax still uses, consumes. On a jax that still has the function nothing changes.
+
+It also swaps in `OnceCompiledEvaluator` for Brax's evaluator, whose evaluation program compiled
+twice (see there).
 """
 
 from __future__ import annotations
@@ -31,8 +34,50 @@ def device_put_replicated(x, devices):
     return jax.pmap(lambda tree: tree, axis_name="i", devices=devices)(stacked)
 
 
+def _once_compiled_evaluator():
+    from brax import envs
+    from brax.training import acting
+
+    class OnceCompiledEvaluator(acting.Evaluator):
+        """Brax's evaluator (`run_evaluation` is Brax's), with an evaluation that compiles once.
+
+        Brax hands each evaluation the previous one's final state, donated so XLA may reuse its
+        memory, though the program never reads it (it resets the envs itself). On jax >= 0.10 the
+        first state (from a jitted reset) and the later ones (an unroll's output) differ in their
+        sharding type, so the evaluation, a scan over a whole episode, compiled a second time: on
+        CPU 19 s of a tiny run's 69 s of compiling. Here the unused state is not passed at all (nor
+        the reset that made it compiled).
+        """
+
+        def __init__(self, eval_env, eval_policy_fn, num_eval_envs: int, episode_length: int,
+                     action_repeat: int, key):
+            self._key = key
+            self._eval_walltime = 0.0
+            self._steps_per_unroll = episode_length * num_eval_envs
+            eval_env = envs.training.EvalWrapper(eval_env)
+
+            @jax.jit
+            def evaluate(policy_params, key):
+                first = eval_env.reset(jax.random.split(key, num_eval_envs))
+                final, _ = acting.generate_unroll(eval_env, first, eval_policy_fn(policy_params),
+                                                  key, unroll_length=episode_length // action_repeat)
+                return final
+
+            self.evaluate = evaluate
+            self._eval_state_to_donate = None
+            self._generate_eval_unroll = lambda _unused_state, policy_params, key: evaluate(
+                policy_params, key)
+
+    return OnceCompiledEvaluator
+
+
 def patch_brax() -> bool:
-    """Install the missing jax function if needed; True if it was installed."""
+    """Patch Brax for this jax; True if the missing jax function had to be installed."""
+    from brax.training import acting
+
+    if not getattr(acting.Evaluator, "compiles_once", False):
+        acting.Evaluator = _once_compiled_evaluator()
+        acting.Evaluator.compiles_once = True
     if hasattr(jax, "device_put_replicated"):
         return False
     jax.device_put_replicated = device_put_replicated

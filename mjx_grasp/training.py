@@ -192,11 +192,21 @@ class CompileTimer:
     def __init__(self):
         self.seconds = 0.0
         self.active = True
+        self.programs: dict[str, dict[str, float]] = {}  # XLA compiles by program: count, seconds
         jax.monitoring.register_event_duration_secs_listener(self._listen)
 
-    def _listen(self, name, duration, **_):
+    def _listen(self, name, duration, fun_name=None, **_):
         if self.active and name in self.EVENTS:
             self.seconds += duration
+            if name == self.EVENTS[-1] and fun_name:
+                entry = self.programs.setdefault(str(fun_name), {"count": 0, "s": 0.0})
+                entry["count"] += 1
+                entry["s"] += duration
+
+    def biggest(self, min_seconds: float = 0.5) -> dict[str, dict[str, float]]:
+        """The programs whose compiling took at least min_seconds, longest first."""
+        big = [(k, v) for k, v in self.programs.items() if v["s"] >= min_seconds]
+        return dict(sorted(big, key=lambda kv: -kv[1]["s"]))
 
 
 class RunLogger:
@@ -427,13 +437,14 @@ def train(
     # With several processes (jax.distributed), the first one writes the run's files; Brax runs the
     # evaluations and callbacks there too.
     lead = jax.process_index() == 0
-    compat.patch_brax()
     jax.config.update("jax_default_matmul_precision", ppo.matmul_precision)
     enable_compile_cache()
 
     # env first: it imports mujoco.mjx with its stdout message about the optional Warp backend
     # silenced, so Brax's own import of it prints nothing into the run's log.
     from mjx_grasp.env import PandaLift
+
+    compat.patch_brax()
 
     from brax.training.agents.ppo import checkpoint as ppo_checkpoint
     from brax.training.agents.ppo import train as ppo_train
@@ -568,6 +579,7 @@ def train(
         "interrupted": interrupted,
         "wall_s": wall,
         "compile_s": timer.seconds,
+        "compiled": timer.biggest(),
         "eval_s": last_eval.get("eval/walltime"),
         "train_s": last_eval.get("training/walltime"),
         "train_steps_per_s": last_eval.get("training/sps"),
