@@ -61,7 +61,15 @@ launch() {  # name args...
   fi
   # SIGTERM: the run ends after the epoch in flight (checkpoint and summary written); KILL 90 s on
   timeout -s TERM -k 90 "$seconds" python3 train.py "$@" >> "$dir.log" 2>&1 &
+  pids+=($!)
 }
+pack() {  # one archive a run into $OUT (what comes back is at most 8 files): files, checkpoints, log
+  [[ -d runs/dev/$1 ]] || return 0
+  cp "runs/dev/$1.log" "runs/dev/$1/train.log"
+  tar czf "$OUT/partial-$1.tgz" --exclude=tensorboard -C "runs/dev/$1" . 2>/dev/null \
+    && mv "$OUT/partial-$1.tgz" "$OUT/$1.tgz"
+}
+pids=()
 runs=${RUNS:-nominal randomized paper}
 has() { [[ " $runs " == *" $1 "* ]]; }
 has paper && launch paper --task.reward.dist_scale 1
@@ -70,12 +78,14 @@ has randomized_ft && launch randomized_ft --task.reward.dist_scale 2.5 --task.re
   "${randomized[@]}" --init-from "${INIT:?INIT=CHECKPOINT for randomized_ft}" --learning_rate 3e-4 \
   --batch_size 256 --num_minibatches 16 --num_eval_envs 512 --num_timesteps 60000000 --num_evals 30
 has randomized && launch randomized --task.reward.dist_scale 2.5 --task.reward.lift 2 "${randomized[@]}"
-wait
+# Every minute a fresh archive of each run, so that a call cut short (device time running out, the
+# machine taken back) still brings back what it had.
+(while sleep 60; do for name in $runs; do pack "$name"; done; done) &
+snapshots=$!
+[[ ${#pids[@]} -gt 0 ]] && wait "${pids[@]}"
+kill $snapshots
 for name in $runs; do
-  # one archive a run (what comes back is at most 8 files): its files, checkpoints and log
-  [[ -d runs/dev/$name ]] || continue
-  cp "runs/dev/$name.log" "runs/dev/$name/train.log"
-  tar czf "$OUT/$name.tgz" --exclude=tensorboard -C "runs/dev/$name" . 2>/dev/null
-  echo "== $name"; tail -3 "runs/dev/$name.log"
+  pack "$name"
+  [[ -d runs/dev/$name ]] && { echo "== $name"; tail -3 "runs/dev/$name.log"; }
 done
 du -sh .jaxcache; ls -la "$OUT"
