@@ -124,6 +124,31 @@ def test_device_put_replicated_for_brax_on_this_jax():
     assert out["n"].dtype == np.int32 and not out["w"].weak_type
 
 
+def test_the_once_compiled_evaluator_measures_what_brax_s_does():
+    from brax.envs.wrappers import training as brax_wrappers
+    from brax.training import acting
+    from brax.training.acme import running_statistics, specs
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    from mjx_grasp.env import PandaLift
+
+    env = brax_wrappers.wrap(PandaLift(tiny_config(episode_length=3).task), episode_length=3)
+    nets = ppo_networks.make_ppo_networks(env.observation_size, env.action_size)
+    params = (running_statistics.init_state(specs.Array((env.observation_size,), np.float32)),
+              nets.policy_network.init(jax.random.PRNGKey(0)))
+    metrics = []
+    for evaluator_class in (acting.Evaluator, compat._once_compiled_evaluator()):
+        evaluator = evaluator_class(
+            env, lambda p: ppo_networks.make_inference_fn(nets)(p, deterministic=True),
+            num_eval_envs=2, episode_length=3, action_repeat=1, key=jax.random.PRNGKey(1))
+        metrics.append(evaluator.run_evaluation(params, {}))
+    brax_metrics, ours = metrics
+    assert brax_metrics.keys() == ours.keys()
+    for name in brax_metrics:
+        if not any(word in name for word in ("time", "sps")):
+            np.testing.assert_allclose(ours[name], brax_metrics[name], rtol=1e-6, err_msg=name)
+
+
 def _cli(*args, cwd=ROOT):
     return subprocess.run([sys.executable, "train.py", *args], cwd=cwd, capture_output=True,
                           text=True, timeout=120)
