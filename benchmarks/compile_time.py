@@ -6,7 +6,7 @@ Each variant runs in a fresh process with JAX's persistent compilation cache off
 everything; it prints the run's total compile time and the programs that took longest. Brax's
 evaluator passes the previous evaluation's (unused, donated) final state into the next one, whose
 sharding type differs from the first call's on jax >= 0.10, so its episode scan compiles twice;
-`mjx_grasp.compat.OnceCompiledEvaluator` does not pass it.
+`OnceCompiledEvaluator` (mjx_grasp/compat.py) does not pass it.
 """
 
 from __future__ import annotations

@@ -56,7 +56,7 @@ def test_training_runs_and_writes_its_outputs(tiny_run):
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["compile_s"] > 0 and summary["train_steps_per_s"] > 0
     # The evaluation (an episode's scan) compiled once for its three runs; Brax's own evaluator
-    # compiled it twice on this jax (compat.OnceCompiledEvaluator).
+    # compiled it twice on this jax (OnceCompiledEvaluator in mjx_grasp/compat.py).
     assert summary["compiled"]["jit(evaluate)"]["count"] == 1, summary["compiled"]
     ckpt = training.latest_checkpoint(run_dir)
     assert ckpt is not None and int(ckpt.name) == result.final_step
