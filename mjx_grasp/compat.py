@@ -63,7 +63,6 @@ def _once_compiled_evaluator():
                                                   key, unroll_length=episode_length // action_repeat)
                 return final
 
-            self.evaluate = evaluate
             self._eval_state_to_donate = None
             self._generate_eval_unroll = lambda _unused_state, policy_params, key: evaluate(
                 policy_params, key)
