@@ -49,10 +49,12 @@ mkdir -p runs/dev
 launch() {  # name args...
   local name=$1; shift
   local dir=runs/dev/$name
-  if [[ -d "$dir/checkpoints" ]]; then  # left here by an earlier call on this (still warm) machine
-    set -- --resume "$dir" --no-progress
-  elif [[ -d "${RESUME:-}/$name/checkpoints" ]]; then  # came back from an earlier call, carried
+  # A run left here by an earlier call on this (still warm) machine goes on; else one carried back
+  # from an earlier call is put here to go on.
+  if [[ ! -d "$dir/checkpoints" && -d "${RESUME:-}/$name/checkpoints" ]]; then
     rm -rf "$dir" && cp -r "$RESUME/$name" "$dir" && rm -f "$dir/train.log"
+  fi
+  if [[ -d "$dir/checkpoints" ]]; then
     set -- --resume "$dir" --no-progress  # with its own saved config and step budget
   elif [[ -n "${RESUME:-}" ]]; then
     echo "$name: nothing to resume"; return

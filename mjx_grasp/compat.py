@@ -45,9 +45,11 @@ def _once_compiled_evaluator():
         memory, though the program never reads it (it resets the envs itself). On jax >= 0.10 the
         first state (from a jitted reset) and the later ones (an unroll's output) differ in their
         sharding type, so the evaluation, a scan over a whole episode, compiled a second time: on
-        CPU 19 s of a tiny run's 69 s of compiling. Here the unused state is not passed at all (nor
-        the reset that made it compiled).
+        CPU 19 s of a tiny run's 69 s of compiling. Here the unused state is not passed at all, and
+        the reset that made it is not compiled either.
         """
+
+        compiles_once = True  # patch_brax's mark that it is in place
 
         def __init__(self, eval_env, eval_policy_fn, num_eval_envs: int, episode_length: int,
                      action_repeat: int, key):
@@ -76,7 +78,6 @@ def patch_brax() -> bool:
 
     if not getattr(acting.Evaluator, "compiles_once", False):
         acting.Evaluator = _once_compiled_evaluator()
-        acting.Evaluator.compiles_once = True
     if hasattr(jax, "device_put_replicated"):
         return False
     jax.device_put_replicated = device_put_replicated
