@@ -25,6 +25,10 @@ class RewardConfig:
     vel_radius: float = 0.08
     # The lifting phase holds while the grip site is within lift_radius of the object.
     lift_radius: float = 0.025
+    # Not in the paper: the lifting phase also holds while both fingers touch the object. As written,
+    # a held cube that slips towards 2.5 cm in the fingers (as it does when lifted high) flips the
+    # phase, and with it r_grip from "close" to "open": off by default, as written.
+    grasp_keeps_lifting: bool = False
     # Reaching phase: 0.6 r_dist + 0.3 r_vel + 0.1 r_grip(open)
     reach_dist: float = 0.6
     reach_vel: float = 0.3

@@ -193,9 +193,9 @@ class TaskRules:
         speed = xp.linalg.norm(self.grip_velocity(data, xp))
         r_vel = xp.where(d < r.vel_radius, 1.0 - xp.tanh(speed / r.vel_divisor), 0.0)
         a_g = action[7]
-        lifting = d < r.lift_radius
         left, right = self.finger_contacts(data, xp)
         grasped = left & right
+        lifting = (d < r.lift_radius) | (grasped & r.grasp_keeps_lifting)
         start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
         rise = self.object_pos(data, xp)[2] - start_z
         lifted = rise > r.lift_height

@@ -114,6 +114,24 @@ def test_lift_ramp_is_off_as_written_and_rises_to_the_success_height_when_on():
     assert terms["lift"] == 0.0
 
 
+def test_a_grasp_keeps_the_lifting_phase_only_when_asked(twin):
+    """reward.grasp_keeps_lifting (not in the paper, off by default): as written, a cube held 3 cm
+    below the grip site (d > 2.5 cm) is back in the reaching phase, whose r_grip pays for opening."""
+    data = _state(twin, [0, 0, -0.03], fingers=0.029, start_z=0.48688)
+    # As written: 0.6 (1 - tanh 0.03) + 0.3 + 0.1 * 0 (closing) = 0.882005
+    r, _, flags = _reward(twin, data, 1.0)
+    assert flags["grasped"] and not flags["lifting"]
+    assert r == pytest.approx(0.882005, abs=1e-5)
+    # On: lifting while grasped, (1 - tanh 0.03) + 1 + 1 * 1 + 0.5 = 3.470009
+    keeps = replay.CpuTwin(overrides={"reward.grasp_keeps_lifting": True})
+    r, _, flags = _reward(keeps, _state(keeps, [0, 0, -0.03], fingers=0.029, start_z=0.48688), 1.0)
+    assert flags["grasped"] and flags["lifting"]
+    assert r == pytest.approx(3.470009, abs=1e-5)
+    # Not grasped and 3 cm away: reaching, as written.
+    _, _, flags = _reward(keeps, _state(keeps, [0, 0, -0.03], fingers=0.04), 1.0)
+    assert not flags["grasped"] and not flags["lifting"]
+
+
 def test_lifted_without_a_grasp_is_not_success(twin):
     # The cube high up beside the open fingers: rewarded as lifted (the paper's r_success needs only
     # the height), but success needs both fingers on it.
