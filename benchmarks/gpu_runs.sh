@@ -42,8 +42,10 @@ python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mu
 # steps, 64 updates): PPO progresses per iteration, and the default iteration (163,840 steps) left
 # 13.76M steps at 84 iterations. An evaluation every 3M steps, on 1024 envs
 # (last time 4096 evaluation envs took 186 s of a 455 s run).
+# Evaluations act by the squashed Gaussian's mean (README, Status: on CPU, tanh of the mean failed
+# where it and the sampled policy succeeded); the target is reached under that rule.
 common=(--no-progress --num_envs 4096 --num_eval_envs 1024 --num_timesteps 60000000 --num_evals 20
-        --target_success 0.95
+        --target_success 0.95 --eval_action_rule squashed_mean
         --batch_size 512 --num_minibatches 8 --unroll_length 5)
 randomized=(--num_resets_per_eval 1 --task.object_xy_range 0.1,0.1 --task.joint_noise 0.02
             --task.objects cube,small_cube,cylinder,screwdriver)

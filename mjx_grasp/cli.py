@@ -38,7 +38,9 @@ PPO_HELP = {
     "normalize_observations": "running mean/variance observation normalisation",
     "policy_hidden_layer_sizes": "policy MLP hidden sizes, e.g. 64,64",
     "value_hidden_layer_sizes": "value MLP hidden sizes, e.g. 128",
-    "deterministic_eval": "evaluate the tanh of the Gaussian mean",
+    "deterministic_eval": "evaluate deterministically (eval_action_rule), not by sampling",
+    "eval_action_rule": "deterministic action: tanh_mean (Brax's) or squashed_mean (the mean of "
+                        "the squashed Gaussian); exported with the policy",
     "num_resets_per_eval": "re-draw all start states this often per evaluation interval",
     "seed": "random seed",
     "log_every_steps": "env steps between training-metric logs (0: about 200 per run)",
@@ -304,6 +306,9 @@ def eval_parser() -> argparse.ArgumentParser:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--video", default=None, metavar="FILE",
                         help="render the first trial offscreen to a .gif or .mp4")
+    parser.add_argument("--action-rule", default=None, choices=("tanh_mean", "squashed_mean"),
+                        help="deterministic action: tanh of the Gaussian mean, or the mean of the "
+                             "squashed Gaussian (default: the file's own, else tanh_mean)")
     parser.add_argument("--paper", action="store_true",
                         help="run the paper's Tables I and II and print them beside its numbers")
     parser.add_argument("--mjx", action="store_true",
@@ -329,6 +334,8 @@ def eval_main(argv: Sequence[str] | None = None) -> int:
     try:
         policy = policy_file.NumpyPolicy.load(args.policy)
         policy.check_task(task.OBSERVATION_SIZE, task.ACTION_SIZE)
+        if args.action_rule:
+            policy = policy.with_action_rule(args.action_rule)
         if args.object_xml:
             scene.load_model(object_xml=args.object_xml)  # checks the file before any trial
     except (policy_file.PolicyFileError, scene.SceneError) as err:
@@ -339,7 +346,7 @@ def eval_main(argv: Sequence[str] | None = None) -> int:
             policy, args.seed, with_mjx=args.mjx,
             progress=None if args.json else (lambda s: print(f"  running {s}", file=sys.stderr)))
         if args.json:
-            print(json.dumps({"policy": args.policy, "tables": tables}))
+            print(json.dumps({"policy": args.policy, "action_rule": policy.action_rule, "tables": tables}))
         else:
             print(evaluation.format_tables(tables))
         return 0
@@ -362,7 +369,8 @@ def eval_main(argv: Sequence[str] | None = None) -> int:
     if renderer is not None:
         frames = renderer.save(args.video)
     if args.json:
-        print(json.dumps({"policy": args.policy, "object": args.object_xml or args.object,
+        print(json.dumps({"policy": args.policy, "action_rule": policy.action_rule,
+                          "object": args.object_xml or args.object,
                           "joint_noise": args.joint_noise, "object_offset": list(args.object_offset),
                           "seed": args.seed, **summary, "video": args.video}))
     else:

@@ -10,13 +10,17 @@ Format "mjx_grasp_policy" version 1 (all arrays float32 unless said):
   metadata          str, JSON: observation layout name/version and parts, action mapping, sim_dt,
                     ctrl_dt, Kv, torque and velocity limits, the scene and object, the full task
                     config, and how the policy was trained (steps, run directory, devices, times)
-The last layer has 2 x 8 outputs (Gaussian mean, then pre-softplus std); the deterministic action is
-tanh(mean), as Brax's deterministic inference computes it.
+The last layer has 2 x 8 outputs (Gaussian mean m, then pre-softplus std); std s = softplus + 0.001.
+The deterministic action is one of two rules (metadata "action_rule", default "tanh_mean"):
+  tanh_mean      tanh(m), as Brax's deterministic inference computes it
+  squashed_mean  E[tanh(m + s e)], e ~ N(0, 1): the mean of the action distribution the policy was
+                 trained with (the mean over 64 equal-probability quantiles of e)
 """
 
 from __future__ import annotations
 
 import json
+import statistics
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -32,6 +36,16 @@ ACTIVATIONS = {
     "tanh": lambda x, xp: xp.tanh(x),
     "swish": lambda x, xp: x / (1.0 + xp.exp(-x)),
 }
+
+
+ACTION_RULES = ("tanh_mean", "squashed_mean")
+#: E[f(m + s e)], e ~ N(0, 1), as the mean of f over 64 equal-probability quantiles of e. Not
+#: Gauss-Hermite: with a wide std, tanh(m + s e) is close to a step, which polynomial quadrature
+#: gets wrong by 0.01-0.03; this is within 1e-3 of a 4M-draw Monte Carlo for std 0.01-5.
+_NORMAL_QUANTILES = np.array([statistics.NormalDist().inv_cdf((i + 0.5) / 64) for i in range(64)],
+                             dtype=np.float32)
+#: Brax's NormalTanhDistribution: std = softplus(raw) + min_std.
+MIN_STD = 0.001
 
 
 class PolicyFileError(ValueError):
@@ -84,6 +98,8 @@ class NumpyPolicy:
         return policy
 
     def _check_shapes(self, path) -> None:
+        if self.action_rule not in ACTION_RULES:
+            raise PolicyFileError(f"{path}: unknown action rule {self.action_rule!r}")
         if self.obs_mean.shape != (self.observation_size,) or self.obs_std.shape != self.obs_mean.shape:
             raise PolicyFileError(f"{path}: normaliser does not match the first layer's input size")
         for i, (k, b) in enumerate(zip(self.kernels, self.biases)):
@@ -103,10 +119,27 @@ class NumpyPolicy:
                 x = act(x, xp)
         return x
 
+    @property
+    def action_rule(self) -> str:
+        return self.metadata.get("action_rule", "tanh_mean")
+
+    def with_action_rule(self, rule: str) -> "NumpyPolicy":
+        """The same policy under another deterministic action rule (see ACTION_RULES)."""
+        if rule not in ACTION_RULES:
+            raise PolicyFileError(f"unknown action rule {rule!r} (known: {', '.join(ACTION_RULES)})")
+        return NumpyPolicy(self.obs_mean, self.obs_std, self.kernels, self.biases, self.activation,
+                           {**self.metadata, "action_rule": rule})
+
     def __call__(self, obs, xp=np):
-        """(..., 46) observations -> (..., 8) actions in [-1, 1]: tanh of the Gaussian mean.
+        """(..., 46) observations -> (..., 8) actions in [-1, 1], by the policy's action rule.
         `xp` is the array module (jax.numpy runs it inside jitted MJX rollouts)."""
-        return xp.tanh(self.logits(obs, xp)[..., : self.action_size])
+        logits = self.logits(obs, xp)
+        mean = logits[..., : self.action_size]
+        if self.action_rule == "tanh_mean":
+            return xp.tanh(mean)
+        raw = logits[..., self.action_size:]
+        std = xp.logaddexp(raw, 0.0) + MIN_STD  # softplus
+        return xp.tanh(mean[..., None] + std[..., None] * _NORMAL_QUANTILES).mean(axis=-1)
 
     def check_task(self, observation_size: int, action_size: int) -> None:
         """PolicyFileError unless the policy fits a task with these sizes."""
@@ -169,10 +202,14 @@ def write(path: str | Path, arrays: dict[str, Any], activation: str, metadata: d
     return path
 
 
-def export_params(path, params, task_config, activation: str = "relu", training: dict | None = None):
+def export_params(path, params, task_config, activation: str = "relu", training: dict | None = None,
+                  action_rule: str = "tanh_mean"):
     """Write Brax PPO params as a policy file for a task config."""
+    if action_rule not in ACTION_RULES:
+        raise PolicyFileError(f"unknown action rule {action_rule!r}")
     meta = task_metadata(task_config)
     meta["training"] = training or {}
+    meta["action_rule"] = action_rule
     return write(path, policy_arrays(params), activation, meta)
 
 
@@ -192,4 +229,5 @@ def export_run(run: str | Path, output: str | Path) -> Path:
     if tuple(config.ppo.policy_hidden_layer_sizes) and len(params[1]["params"]) != (
             len(config.ppo.policy_hidden_layer_sizes) + 1):
         raise PolicyFileError(f"{ckpt}: checkpoint layers do not match the run's network config")
-    return export_params(output, params, config.task, "relu", info)
+    # The rule the run's evaluations (and so any pick among its checkpoints) used.
+    return export_params(output, params, config.task, "relu", info, config.ppo.eval_action_rule)

@@ -62,6 +62,10 @@ class PPOConfig:
     policy_hidden_layer_sizes: tuple[int, ...] = (64, 64)  # 46 -> 64 -> 64 -> 16
     value_hidden_layer_sizes: tuple[int, ...] = (128,)  # 46 -> 128 -> 1
     deterministic_eval: bool = True
+    # The deterministic action of evaluations (and of the exported file): "tanh_mean", tanh of the
+    # Gaussian mean (Brax's), or "squashed_mean", the mean of the tanh-squashed Gaussian the policy
+    # samples from in training (policy_file.ACTION_RULES; README, "Status", on why it matters).
+    eval_action_rule: str = "tanh_mean"
     # Re-draw every env's start state this many times per evaluation interval (Brax's auto-reset
     # otherwise returns each env to its own first start): useful with randomisation.
     num_resets_per_eval: int = 0
@@ -121,6 +125,9 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
         raise ConfigError(f"target_success must be in (0, 1], got {ppo.target_success}")
     if task.episode_length <= 0:
         raise ConfigError(f"episode_length must be positive, got {task.episode_length}")
+    if ppo.eval_action_rule not in ("tanh_mean", "squashed_mean"):
+        raise ConfigError(f"eval_action_rule must be tanh_mean or squashed_mean, "
+                          f"got {ppo.eval_action_rule!r}")
 
 
 # ---- run directory -----------------------------------------------------------------------------
@@ -171,13 +178,38 @@ def network_factory(ppo: PPOConfig):
     from brax.training.agents.ppo import networks as ppo_networks
     from flax import linen
 
-    return functools.partial(
+    make = functools.partial(
         ppo_networks.make_ppo_networks,
         policy_hidden_layer_sizes=tuple(ppo.policy_hidden_layer_sizes),
         value_hidden_layer_sizes=tuple(ppo.value_hidden_layer_sizes),
         activation=linen.relu,
         distribution_type="tanh_normal",
     )
+    if ppo.eval_action_rule == "tanh_mean":
+        return make
+
+    def make_squashed_mean(observation_size, action_size, **kwargs):
+        nets = make(observation_size, action_size, **kwargs)
+        return nets.replace(parametric_action_distribution=_squashed_mean_distribution(action_size))
+
+    return make_squashed_mean
+
+
+def _squashed_mean_distribution(action_size: int):
+    """Brax's tanh-squashed Gaussian whose mode() (what deterministic inference and evaluation
+    use) is the distribution's mean, computed as policy_file.NumpyPolicy does."""
+    import jax.numpy as jnp
+    from brax.training import distribution
+
+    from mjx_grasp.policy_file import _NORMAL_QUANTILES
+
+    class SquashedMeanTanhNormal(distribution.NormalTanhDistribution):
+        def mode(self, parameters):
+            gaussian = self.create_dist(parameters)
+            return jnp.tanh(gaussian.loc[..., None]
+                            + gaussian.scale[..., None] * _NORMAL_QUANTILES).mean(axis=-1)
+
+    return SquashedMeanTanhNormal(event_size=action_size)
 
 
 # ---- logging -------------------------------------------------------------------------------------

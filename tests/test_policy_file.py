@@ -112,3 +112,28 @@ def test_a_policy_for_another_task_size_is_refused(tmp_path):
     policy = NumpyPolicy.load(tmp_path / "small.npz")
     with pytest.raises(PolicyFileError, match="takes 40 observations"):
         policy.check_task(46, 8)
+
+
+def test_squashed_mean_rule_is_the_mean_of_the_sampled_action(tmp_path):
+    """action_rule "squashed_mean": E[tanh(m + s e)], the action the policy was trained to give on
+    average, against Brax's own sampling (200,000 draws: Monte Carlo error below 2e-3 at 1 sigma)."""
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    nets, params = _random_brax_params(3)
+    policy = NumpyPolicy.load(policy_file.export_params(tmp_path / "p.npz", params, default_config()))
+    assert policy.action_rule == "tanh_mean"  # what a file says nothing about
+    squashed = policy.with_action_rule("squashed_mean")
+    obs = np.random.default_rng(4).normal(0, 2, (3, task.OBSERVATION_SIZE)).astype(np.float32)
+    sample = jax.jit(jax.vmap(lambda k: ppo_networks.make_inference_fn(nets)(params)(obs, k)[0]))
+    draws = np.asarray(sample(jax.random.split(jax.random.PRNGKey(5), 200_000)))
+    np.testing.assert_allclose(squashed(obs), draws.mean(axis=0), atol=5e-3)
+    # Where the Gaussian is wide, the mean action is nearer 0 than tanh of the mean.
+    assert np.all(np.abs(squashed(obs)) <= np.abs(policy(obs)) + 1e-6)
+    # With a near-zero std the two rules agree: tanh(0.5) = 0.46211716.
+    # (One layer of zero weights whose bias is the logits: mean 0.5, raw std -30, so s = 0.001.)
+    bias = np.concatenate([np.full(8, 0.5), np.full(8, -30.0)])
+    narrow = NumpyPolicy(np.zeros(46), np.ones(46), [np.zeros((46, 16))], [bias], "relu",
+                         {"action_rule": "squashed_mean"})
+    np.testing.assert_allclose(narrow(obs[0]), np.full(8, 0.46211716), atol=1e-5)
+    with pytest.raises(PolicyFileError, match="unknown action rule"):
+        policy.with_action_rule("median")

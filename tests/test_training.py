@@ -161,6 +161,7 @@ def _cli(*args, cwd=ROOT):
     (["--task.object", "banana"], "unknown object 'banana'"),
     (["--task.objects", "cube,banana"], "unknown object 'banana'"),
     (["--task.reward.nope", "1"], "unrecognized arguments"),
+    (["--eval_action_rule", "median"], "eval_action_rule must be tanh_mean or squashed_mean"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, message):
     out = _cli("--run-dir", str(tmp_path / "run"), *args)
@@ -213,3 +214,28 @@ def test_training_spreads_envs_over_several_devices(tmp_path):
                          cwd=ROOT, capture_output=True, text=True, timeout=120, env=env)
     assert out.returncode == 2 and "must divide evenly over 2 devices" in out.stderr
 
+
+
+def test_squashed_mean_evaluation_acts_as_the_exported_file_does(tmp_path):
+    """--eval_action_rule squashed_mean: Brax's deterministic inference (what evaluations run) gives
+    the squashed Gaussian's mean, the same action the policy file computes under that rule."""
+    from brax.training.acme import running_statistics, specs
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    from mjx_grasp import NumpyPolicy, policy_file, task
+
+    ppo = training.PPOConfig(eval_action_rule="squashed_mean")
+    nets = training.network_factory(ppo)(task.OBSERVATION_SIZE, task.ACTION_SIZE,
+                                         preprocess_observations_fn=running_statistics.normalize)
+    k1, k2 = jax.random.split(jax.random.PRNGKey(7))
+    norm = running_statistics.init_state(specs.Array((task.OBSERVATION_SIZE,), np.float32))
+    params = (norm, nets.policy_network.init(k1), nets.value_network.init(k2))
+    obs = np.random.default_rng(8).normal(0, 2, (16, task.OBSERVATION_SIZE)).astype(np.float32)
+    evaluated, _ = ppo_networks.make_inference_fn(nets)(params, deterministic=True)(obs, k1)
+    path = policy_file.export_params(tmp_path / "p.npz", params, default_config(),
+                                     action_rule=ppo.eval_action_rule)
+    policy = NumpyPolicy.load(path)
+    assert policy.action_rule == "squashed_mean"
+    np.testing.assert_allclose(policy(obs), np.asarray(evaluated), atol=1e-5)
+    # and not tanh of the mean, which the default rule evaluates
+    assert np.abs(policy.with_action_rule("tanh_mean")(obs) - np.asarray(evaluated)).max() > 1e-2
