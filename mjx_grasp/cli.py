@@ -286,6 +286,7 @@ DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "policies" / "panda_li
 
 
 def eval_parser() -> argparse.ArgumentParser:
+    from mjx_grasp.policy_file import ACTION_RULES
     from mjx_grasp.scene import OBJECTS
 
     parser = OneLineParser(
@@ -306,7 +307,7 @@ def eval_parser() -> argparse.ArgumentParser:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--video", default=None, metavar="FILE",
                         help="render the first trial offscreen to a .gif or .mp4")
-    parser.add_argument("--action-rule", default=None, choices=("tanh_mean", "squashed_mean"),
+    parser.add_argument("--action-rule", default=None, choices=ACTION_RULES,
                         help="deterministic action: tanh of the Gaussian mean, or the mean of the "
                              "squashed Gaussian (default: the file's own, else tanh_mean)")
     parser.add_argument("--paper", action="store_true",

@@ -42,7 +42,7 @@ ACTION_RULES = ("tanh_mean", "squashed_mean")
 #: E[f(m + s e)], e ~ N(0, 1), as the mean of f over 64 equal-probability quantiles of e. Not
 #: Gauss-Hermite: with a wide std, tanh(m + s e) is close to a step, which polynomial quadrature
 #: gets wrong by 0.01-0.03; this is within 1e-3 of a 4M-draw Monte Carlo for std 0.01-5.
-_NORMAL_QUANTILES = np.array([statistics.NormalDist().inv_cdf((i + 0.5) / 64) for i in range(64)],
+NORMAL_QUANTILES = np.array([statistics.NormalDist().inv_cdf((i + 0.5) / 64) for i in range(64)],
                              dtype=np.float32)
 #: Brax's NormalTanhDistribution: std = softplus(raw) + min_std.
 MIN_STD = 0.001
@@ -139,7 +139,7 @@ class NumpyPolicy:
             return xp.tanh(mean)
         raw = logits[..., self.action_size:]
         std = xp.logaddexp(raw, 0.0) + MIN_STD  # softplus
-        return xp.tanh(mean[..., None] + std[..., None] * _NORMAL_QUANTILES).mean(axis=-1)
+        return xp.tanh(mean[..., None] + std[..., None] * NORMAL_QUANTILES).mean(axis=-1)
 
     def check_task(self, observation_size: int, action_size: int) -> None:
         """PolicyFileError unless the policy fits a task with these sizes."""

@@ -125,8 +125,10 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
         raise ConfigError(f"target_success must be in (0, 1], got {ppo.target_success}")
     if task.episode_length <= 0:
         raise ConfigError(f"episode_length must be positive, got {task.episode_length}")
-    if ppo.eval_action_rule not in ("tanh_mean", "squashed_mean"):
-        raise ConfigError(f"eval_action_rule must be tanh_mean or squashed_mean, "
+    from mjx_grasp.policy_file import ACTION_RULES
+
+    if ppo.eval_action_rule not in ACTION_RULES:
+        raise ConfigError(f"eval_action_rule must be {' or '.join(ACTION_RULES)}, "
                           f"got {ppo.eval_action_rule!r}")
 
 
@@ -201,13 +203,13 @@ def _squashed_mean_distribution(action_size: int):
     import jax.numpy as jnp
     from brax.training import distribution
 
-    from mjx_grasp.policy_file import _NORMAL_QUANTILES
+    from mjx_grasp.policy_file import NORMAL_QUANTILES
 
     class SquashedMeanTanhNormal(distribution.NormalTanhDistribution):
         def mode(self, parameters):
             gaussian = self.create_dist(parameters)
             return jnp.tanh(gaussian.loc[..., None]
-                            + gaussian.scale[..., None] * _NORMAL_QUANTILES).mean(axis=-1)
+                            + gaussian.scale[..., None] * NORMAL_QUANTILES).mean(axis=-1)
 
     return SquashedMeanTanhNormal(event_size=action_size)
 
