@@ -48,6 +48,18 @@ NORMAL_QUANTILES = np.array([statistics.NormalDist().inv_cdf((i + 0.5) / 64) for
 MIN_STD = 0.001
 
 
+def squashed_mean(mean, std, xp=np):
+    """(..., A) Gaussian means and stds -> (..., A) E[tanh(mean + std e)], e ~ N(0, 1), per action.
+    The "squashed_mean" rule, for NumpyPolicy (any array module `xp`) and training's evaluations."""
+    return xp.tanh(mean[..., None] + std[..., None] * NORMAL_QUANTILES).mean(axis=-1)
+
+
+def check_action_rule(rule: str, where: str = "") -> None:
+    """PolicyFileError (one line, prefixed by `where`) unless `rule` is one of ACTION_RULES."""
+    if rule not in ACTION_RULES:
+        raise PolicyFileError(f"{where}unknown action rule {rule!r} (known: {', '.join(ACTION_RULES)})")
+
+
 class PolicyFileError(ValueError):
     """A file that is not a usable policy; the message is one line for a user."""
 
@@ -98,8 +110,7 @@ class NumpyPolicy:
         return policy
 
     def _check_shapes(self, path) -> None:
-        if self.action_rule not in ACTION_RULES:
-            raise PolicyFileError(f"{path}: unknown action rule {self.action_rule!r}")
+        check_action_rule(self.action_rule, f"{path}: ")
         if self.obs_mean.shape != (self.observation_size,) or self.obs_std.shape != self.obs_mean.shape:
             raise PolicyFileError(f"{path}: normaliser does not match the first layer's input size")
         for i, (k, b) in enumerate(zip(self.kernels, self.biases)):
@@ -125,8 +136,7 @@ class NumpyPolicy:
 
     def with_action_rule(self, rule: str) -> "NumpyPolicy":
         """The same policy under another deterministic action rule (see ACTION_RULES)."""
-        if rule not in ACTION_RULES:
-            raise PolicyFileError(f"unknown action rule {rule!r} (known: {', '.join(ACTION_RULES)})")
+        check_action_rule(rule)
         return NumpyPolicy(self.obs_mean, self.obs_std, self.kernels, self.biases, self.activation,
                            {**self.metadata, "action_rule": rule})
 
@@ -139,7 +149,7 @@ class NumpyPolicy:
             return xp.tanh(mean)
         raw = logits[..., self.action_size:]
         std = xp.logaddexp(raw, 0.0) + MIN_STD  # softplus
-        return xp.tanh(mean[..., None] + std[..., None] * NORMAL_QUANTILES).mean(axis=-1)
+        return squashed_mean(mean, std, xp)
 
     def check_task(self, observation_size: int, action_size: int) -> None:
         """PolicyFileError unless the policy fits a task with these sizes."""
@@ -205,8 +215,7 @@ def write(path: str | Path, arrays: dict[str, Any], activation: str, metadata: d
 def export_params(path, params, task_config, activation: str = "relu", training: dict | None = None,
                   action_rule: str = "tanh_mean"):
     """Write Brax PPO params as a policy file for a task config."""
-    if action_rule not in ACTION_RULES:
-        raise PolicyFileError(f"unknown action rule {action_rule!r}")
+    check_action_rule(action_rule)
     meta = task_metadata(task_config)
     meta["training"] = training or {}
     meta["action_rule"] = action_rule

@@ -203,13 +203,12 @@ def _squashed_mean_distribution(action_size: int):
     import jax.numpy as jnp
     from brax.training import distribution
 
-    from mjx_grasp.policy_file import NORMAL_QUANTILES
+    from mjx_grasp.policy_file import squashed_mean
 
     class SquashedMeanTanhNormal(distribution.NormalTanhDistribution):
         def mode(self, parameters):
             gaussian = self.create_dist(parameters)
-            return jnp.tanh(gaussian.loc[..., None]
-                            + gaussian.scale[..., None] * NORMAL_QUANTILES).mean(axis=-1)
+            return squashed_mean(gaussian.loc, gaussian.scale, jnp)
 
     return SquashedMeanTanhNormal(event_size=action_size)
 

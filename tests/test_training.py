@@ -215,7 +215,6 @@ def test_training_spreads_envs_over_several_devices(tmp_path):
     assert out.returncode == 2 and "must divide evenly over 2 devices" in out.stderr
 
 
-
 def test_squashed_mean_evaluation_acts_as_the_exported_file_does(tmp_path):
     """--eval_action_rule squashed_mean: Brax's deterministic inference (what evaluations run) gives
     the squashed Gaussian's mean, the same action the policy file computes under that rule."""
