@@ -8,7 +8,7 @@
 #   randomized: as nominal, plus object position +-10 cm, joint noise 2%, the four Table I objects
 #   randomized_ft: only when named in RUNS; the randomized task fine-tuned from the checkpoint
 #               INIT (carry it along, e.g. INIT=runs/init/000000051200 with carry [".whl",
-#               "runs/init"]) with the settings that held a fine-tune on CPU (README, Status):
+#               "runs/init"]) with the settings that slowed the loss in CPU fine-tunes (README, Status):
 #               learning rate 1e-4, entropy cost 0, 60-step unrolls (batch 1024 x 4 minibatches,
 #               4 updates), 512 evaluation envs
 # All with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
