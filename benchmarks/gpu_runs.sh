@@ -8,10 +8,10 @@
 #   randomized: as nominal, plus object position +-10 cm, joint noise 2%, the four Table I objects
 #   randomized_ft: only when named in RUNS; the randomized task fine-tuned from the checkpoint
 #               INIT (carry it along, e.g. INIT=runs/init/000000051200 with carry [".whl",
-#               "runs/init"]) with the settings that slowed the loss in CPU fine-tunes (README, Status):
-#               learning rate 1e-4, entropy cost 0, 60-step unrolls (batch 1024 x 4 minibatches,
-#               4 updates), 512 evaluation envs
-# All with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
+#               "runs/init"]) with the settings that slowed the loss in CPU fine-tunes (README,
+#               Status): learning rate 1e-4, entropy cost 0, 60-step unrolls (batch 1024 x 4
+#               minibatches, 4 updates), 512 evaluation envs, 30 evaluations
+# The others with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
 # learning rate 1e-3, discount 0.97, entropy cost 2e-2, 8 updates a batch) but for the iteration size
 # (below).
 # RUNS="..." picks runs (default "nominal randomized paper"). A run left in runs/dev/NAME by an
@@ -84,7 +84,7 @@ has nominal && launch nominal --task.reward.dist_scale 2.5 --task.reward.lift 2
 has randomized_ft && launch randomized_ft --task.reward.dist_scale 2.5 --task.reward.lift 2 \
   "${randomized[@]}" --init-from "${INIT:?INIT=CHECKPOINT for randomized_ft}" --learning_rate 1e-4 \
   --entropy_cost 0 --unroll_length 60 --batch_size 1024 --num_minibatches 4 \
-  --num_updates_per_batch 4 --num_eval_envs 512 --num_timesteps 60000000 --num_evals 30
+  --num_updates_per_batch 4 --num_eval_envs 512 --num_evals 30
 has randomized && launch randomized --task.reward.dist_scale 2.5 --task.reward.lift 2 "${randomized[@]}"
 # Every minute a fresh archive of each run, so that a call cut short (device time running out, the
 # machine taken back) still brings back what it had.
