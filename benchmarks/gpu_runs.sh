@@ -6,11 +6,13 @@
 #               rising with the object to the success height)
 #   paper:      the same task with the paper's reward as written (r_dist = 1 - tanh(d), no ramp)
 #   randomized: as nominal, plus object position +-10 cm, joint noise 2%, the four Table I objects
-#   randomized_ft: only when named in RUNS; the randomized task fine-tuned from the checkpoint
-#               INIT (carry it along, e.g. INIT=runs/init/000000051200 with carry [".whl",
-#               "runs/init"]) with the settings that slowed the loss in CPU fine-tunes (README,
-#               Status): learning rate 1e-4, entropy cost 0, 60-step unrolls (batch 1024 x 4
-#               minibatches, 4 updates), 512 evaluation envs, 30 evaluations
+#   randomized_ft: only when named in RUNS; the randomized task fine-tuned from INIT, a checkpoint
+#               (carry it along, e.g. INIT=runs/init/000000051200 with carry [".whl",
+#               "runs/init"]) or a policy file (e.g. INIT=policies/panda_lift.npz, the imitation-
+#               trained one; its value network starts fresh) with the settings that slowed the
+#               loss in CPU fine-tunes (README, Status): learning rate 1e-4, entropy cost 0,
+#               60-step unrolls (batch 1024 x 4 minibatches, 4 updates), 512 evaluation envs,
+#               30 evaluations
 # The others with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
 # learning rate 1e-3, discount 0.97, entropy cost 2e-2, 8 updates a batch) but for the iteration size
 # (below).

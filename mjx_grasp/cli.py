@@ -98,7 +98,8 @@ def train_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="train.py",
         description="Train the Panda lift policy with Brax PPO over MJX (GPU if JAX finds one). "
-                    "`train.py export RUN_DIR -o policy.npz` writes a run's policy file.",
+                    "`train.py export RUN_DIR -o policy.npz` writes a run's policy file; "
+                    "`train.py imitate -o policy.npz` trains one by imitating a scripted grasp.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("--run-dir", default=None,
@@ -149,6 +150,8 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "export":
         return export_main(argv[1:])
+    if argv and argv[0] == "imitate":
+        return imitate_main(argv[1:])
     parser = train_parser()
     args = parser.parse_args(argv)
     from mjx_grasp import training
@@ -277,6 +280,68 @@ def export_main(argv: Sequence[str]) -> int:
     except (training.ConfigError, policy_file.PolicyFileError, ValueError) as err:
         fail(parser.prog, str(err))
     print(f"wrote {path}")
+    return 0
+
+
+# ---- train.py imitate ----------------------------------------------------------------------------
+
+IMITATION_HELP = {
+    "iterations": "DAgger iterations after the first fit to the scripted grasp's episodes",
+    "episodes": "episodes rolled out per iteration",
+    "expert_noise": "std of the noise on the scripted grasp's arm actions in its noisy episodes",
+    "first_fit_steps": "Adam steps of the first fit",
+    "fit_steps": "Adam steps of each later fit",
+    "first_learning_rate": "learning rate of the first fit",
+    "learning_rate": "learning rate of the later fits",
+    "minibatch": "samples per Adam step",
+    "gripper_weight": "weight of the gripper action in the loss (the arm's: 1)",
+    "hidden_layer_sizes": "policy MLP hidden sizes, e.g. 64,64",
+    "seed": "random seed (start states, initial weights, minibatches)",
+    "workers": "rollout processes",
+}
+
+
+def imitate_main(argv: Sequence[str]) -> int:
+    from mjx_grasp import task
+    from mjx_grasp.imitation import TRAINING_STARTS, ImitationConfig
+    from mjx_grasp.scene import SceneError
+
+    parser = OneLineParser(
+        prog="train.py imitate",
+        description="Train a policy file by DAgger from the scripted grasp (mjx_grasp.scripted) "
+                    "in CPU MuJoCo, on randomised starts (the four Table I objects, object +-3 cm "
+                    "in x and +-12 cm in y, joint noise 3%; change them with --task. flags).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("-o", "--output", required=True, help="the .npz policy file to write")
+    _add_dataclass_flags(parser.add_argument_group("imitation"), ImitationConfig, "", IMITATION_HELP)
+    _add_dataclass_flags(parser.add_argument_group("task (start states)"), TaskConfig, "task.", {})
+    args = parser.parse_args(list(argv))
+    values = _collect(args, "")
+    task_over = {k[len("task."):]: v for k, v in values.items() if k.startswith("task.")}
+    imitation_over = {k: v for k, v in values.items() if not k.startswith("task.") and k != "output"}
+    if not args.output.endswith(".npz"):
+        fail(parser.prog, f"policy file name must end in .npz: {args.output}")
+    from mjx_grasp.config import default_config, override
+
+    try:
+        task_config = override(default_config(), {**TRAINING_STARTS, **task_over})
+        config = override(ImitationConfig(), imitation_over)
+        task.build(task_config)  # unknown objects, a bad object XML: here, before any work
+    except (ValueError, SceneError) as err:
+        fail(parser.prog, str(err))
+    if config.iterations < 0:
+        fail(parser.prog, "--iterations must be >= 0")
+    for name in ("episodes", "first_fit_steps", "fit_steps", "minibatch", "workers"):
+        if getattr(config, name) <= 0:
+            fail(parser.prog, f"--{name} must be > 0")
+    if not config.hidden_layer_sizes or min(config.hidden_layer_sizes) <= 0:
+        fail(parser.prog, "--hidden_layer_sizes needs positive sizes, e.g. 64,64")
+    from mjx_grasp import imitation
+
+    params, record = imitation.dagger(config, task_config)
+    path = imitation.export(args.output, params, task_config, record)
+    print(f"wrote {path} ({record['samples']} samples, {record['wall_clock_s']} s)")
     return 0
 
 

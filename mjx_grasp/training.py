@@ -158,6 +158,44 @@ def latest_checkpoint(path: str | Path) -> Path | None:
     return None
 
 
+#: How many observations a policy file's normaliser counts as when PPO starts from it (Brax goes on
+#: updating mean and variance from rollouts; a large count makes the file's statistics move slowly).
+POLICY_FILE_NORMALISER_COUNT = 1_000_000
+
+
+def policy_file_params(path: str | Path, ppo: "PPOConfig"):
+    """(normaliser state, policy params) in Brax's structures from a policy file, to start PPO
+    from (e.g. from `train.py imitate`). ConfigError (one line) if the file does not fit `ppo`'s
+    policy network. The normaliser's running sums are set so that Brax's std is the file's."""
+    import jax.numpy as jnp
+    from brax.training import types as brax_types
+    from brax.training.acme import running_statistics, specs
+
+    from mjx_grasp import task
+    from mjx_grasp.policy_file import NumpyPolicy, PolicyFileError
+
+    try:
+        policy = NumpyPolicy.load(path)
+        policy.check_task(task.OBSERVATION_SIZE, task.ACTION_SIZE)
+    except PolicyFileError as err:
+        raise ConfigError(str(err)) from None
+    hidden = tuple(k.shape[1] for k in policy.kernels[:-1])
+    if hidden != tuple(ppo.policy_hidden_layer_sizes) or policy.activation != "relu":
+        raise ConfigError(f"{path}: its network ({policy.activation}, hidden {list(hidden)}) is not "
+                          f"the run's (relu, --policy_hidden_layer_sizes "
+                          f"{','.join(map(str, ppo.policy_hidden_layer_sizes))})")
+    n = POLICY_FILE_NORMALISER_COUNT
+    state = running_statistics.init_state(specs.Array((task.OBSERVATION_SIZE,), jnp.float32))
+    count = (brax_types.UInt64(hi=0, lo=n) if isinstance(state.count, brax_types.UInt64)
+             else jnp.asarray(n, state.count.dtype))
+    state = state.replace(count=count, mean=jnp.asarray(policy.obs_mean),
+                          std=jnp.asarray(policy.obs_std),
+                          summed_variance=jnp.asarray(policy.obs_std) ** 2 * n)
+    layers = {f"hidden_{i}": {"kernel": jnp.asarray(k), "bias": jnp.asarray(b)}
+              for i, (k, b) in enumerate(zip(policy.kernels, policy.biases))}
+    return state, {"params": layers}
+
+
 def load_run_config(run_dir: str | Path) -> tuple[RunConfig, dict[str, Any]]:
     """The RunConfig a run directory was made with, and the rest of its config.json."""
     path = Path(run_dir) / "config.json"
@@ -433,7 +471,9 @@ def prepare_run(
         # (Under jax.distributed only the first process owns the directory.)
         if (run_dir / "config.json").exists() and jax.process_index() == 0:
             raise ConfigError(f"{run_dir} already holds a run: use --resume, or another --run-dir")
-        if init_from is not None:
+        if init_from is not None and str(init_from).endswith(".npz"):
+            restore = Path(os.path.abspath(init_from))  # a policy file: checked below
+        elif init_from is not None:
             restore = latest_checkpoint(init_from)
             if restore is None:
                 raise ConfigError(f"no Brax checkpoint found at {init_from}")
@@ -444,6 +484,8 @@ def prepare_run(
         scene.load_model(config.task.object, config.task.object_xml, objects=config.task.objects)
     except scene.SceneError as err:
         raise ConfigError(str(err)) from None
+    if restore is not None and restore.suffix == ".npz":
+        policy_file_params(restore, config.ppo)
     if start_step >= config.ppo.num_timesteps:
         raise ConfigError(f"{run_dir} already reached {start_step} of "
                           f"{config.ppo.num_timesteps} steps: raise --num_timesteps to go on")
@@ -584,7 +626,11 @@ def train(
         training_metrics_steps=log_every,
         progress_fn=progress_fn,
         policy_params_fn=policy_params_fn,
-        restore_checkpoint_path=str(restore) if restore else None,
+        # A policy file has no value network: the value params start fresh.
+        restore_checkpoint_path=str(restore) if restore and restore.suffix != ".npz" else None,
+        restore_params=(*policy_file_params(restore, ppo), None)
+        if restore and restore.suffix == ".npz" else None,
+        restore_value_fn=not (restore and restore.suffix == ".npz"),
         # Brax evaluates on process 0 alone while the other processes wait for it in their next
         # collective; on CPUs (gloo) that wait outlasts its time-out. Multi-process runs log
         # training-episode success (episode/success_delta) instead.

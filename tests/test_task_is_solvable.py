@@ -1,42 +1,44 @@
-"""A scripted grasp (resolved-rate control on the grip site Jacobian) lifts the cube in the CPU twin:
-the task can be done under this control law, and the success flag fires when it is."""
+"""The scripted grasp (`mjx_grasp.scripted`: resolved-rate control on the grip site's Jacobian,
+phases read from the state) lifts the cube in the CPU twin through the task's own actions and
+control law: the task can be done, and the success flag fires when it is."""
 
-import mujoco
 import numpy as np
+import pytest
 
 from mjx_grasp.replay import CpuTwin
+from mjx_grasp.scripted import ScriptedGrasp
 
 
-def _toward(twin, target, grip, gain=4.0):
-    m, d, ids = twin.model, twin.data, twin.ids
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, d, jacp, jacr, ids.grip_site)
-    jac = np.vstack([jacp, jacr])[:, ids.arm_dof_adr]
-    z_axis = d.site_xmat[ids.grip_site].reshape(3, 3)[:, 2]
-    twist = np.concatenate([gain * (target - d.site_xpos[ids.grip_site]),
-                            2.0 * np.cross(z_axis, [0, 0, -1.0])])  # keep pointing down
-    qd = np.linalg.lstsq(jac, twist, rcond=None)[0]
-    return np.concatenate([np.clip(qd / twin.rules.velocity_scale, -1, 1), [grip]])
-
-
-def test_scripted_grasp_lifts_the_cube_and_success_fires():
-    twin = CpuTwin()
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (0.0, 0.10)])
+def test_scripted_grasp_lifts_the_cube_and_success_fires(offset):
+    twin = CpuTwin(overrides={"object_offset": offset})
     twin.reset()
-    ids, succeeded_at = twin.ids, None
-    for t in range(600):
-        obj = twin.data.xpos[ids.object_body].copy()
-        if t < 200:
-            target, grip = obj + [0, 0, 0.1], -1.0  # above the cube, open
-        elif t < 360:
-            target, grip = obj, -1.0  # down around it
-        elif t < 420:
-            target, grip = obj, 1.0  # close
-        else:
-            target, grip = np.array([0.5, 0.0, 0.25]), 1.0  # lift
-        result = twin.step(_toward(twin, target, grip))
+    expert, ids, succeeded_at = ScriptedGrasp(), twin.ids, None
+    for t in range(twin.config.episode_length):
+        result = twin.step(expert(twin))
         assert not result.done
         if result.success and succeeded_at is None:
             succeeded_at = t
             assert result.terms["grasp"] == 0.5 and result.terms["success"] == 2.0
     assert succeeded_at is not None
+    assert result.success  # still held at the episode's end, where trials are counted
     assert twin.data.xpos[ids.object_body][2] > 0.13
+
+
+def test_scripted_grasp_closes_only_at_the_object_and_lifts_only_when_held():
+    """Its phases: open while away from the object, closing once at it, lifting once held."""
+    twin = CpuTwin()
+    twin.reset()
+    expert = ScriptedGrasp()
+    target, gripper, lifting = expert.phase_target(twin)
+    assert gripper == -1.0 and not lifting
+    obj = twin.rules.object_pos(twin.data, np)
+    np.testing.assert_allclose(target, obj + [0, 0, expert.config.hover], atol=1e-6)  # above it first
+    phases = []
+    for _ in range(twin.config.episode_length):
+        phases.append(expert.phase_target(twin)[1:])
+        twin.step(expert(twin))
+    first_close = next(i for i, (g, _) in enumerate(phases) if g > 0)
+    first_lift = next(i for i, (_, lift) in enumerate(phases) if lift)
+    assert 0 < first_close < first_lift
+    assert all(g > 0 for g, _ in phases[first_close:])  # it does not let go once it has closed

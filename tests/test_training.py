@@ -1,5 +1,6 @@
 """Training with Brax PPO on the installed jax: a tiny CPU run, resume, fine-tune, bad arguments."""
 
+import dataclasses
 import json
 import math
 import os
@@ -101,6 +102,29 @@ def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path, monkeypatch)
     assert result.final_step >= 120
 
 
+def test_fine_tune_from_a_policy_file_starts_from_its_network_and_normaliser(tmp_path):
+    """`--init-from FILE.npz` (e.g. from `train.py imitate`): the policy network and observation
+    normaliser are the file's, the value network starts fresh. At learning rate 1e-9 the run ends
+    where it started."""
+    from mjx_grasp import NumpyPolicy
+
+    shipped = ROOT / "policies" / "panda_lift.npz"
+    file_policy = NumpyPolicy.load(shipped)
+    config = tiny_config()
+    config = dataclasses.replace(config, ppo=dataclasses.replace(config.ppo, learning_rate=1e-9))
+    training.train(tmp_path / "ft", config, init_from=shipped, show_progress=False)
+    saved = json.loads((tmp_path / "ft" / "config.json").read_text())
+    assert saved["restored_from"] == str(shipped)
+    (normaliser, policy, _), _ = training.load_params(tmp_path / "ft")
+    layers = [policy["params"][f"hidden_{i}"] for i in range(3)]
+    for layer, kernel, bias in zip(layers, file_policy.kernels, file_policy.biases):
+        np.testing.assert_allclose(layer["kernel"], kernel, atol=1e-5)
+        np.testing.assert_allclose(layer["bias"], bias, atol=1e-5)
+    # Brax kept updating the statistics, from the file's as if it had seen 1M observations
+    np.testing.assert_allclose(normaliser.mean, file_policy.obs_mean, atol=1e-3)
+    np.testing.assert_allclose(normaliser.std, file_policy.obs_std, rtol=0.01, atol=1e-4)
+
+
 def test_a_stop_request_ends_the_run_after_the_epoch_in_flight(tmp_path):
     # What train.py's SIGTERM handler does: the run ends between epochs, not inside one, with that
     # epoch's checkpoint and the run's summary written.
@@ -162,6 +186,9 @@ def _cli(*args, cwd=ROOT):
     (["--task.objects", "cube,banana"], "unknown object 'banana'"),
     (["--task.reward.nope", "1"], "unrecognized arguments"),
     (["--eval_action_rule", "median"], "eval_action_rule must be tanh_mean or squashed_mean"),
+    (["--init-from", "missing.npz"], "policy file not found"),
+    (["--init-from", str(ROOT / "policies" / "panda_lift.npz"), "--policy_hidden_layer_sizes", "32,32"],
+     "is not the run's"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, message):
     out = _cli("--run-dir", str(tmp_path / "run"), *args)
