@@ -107,7 +107,8 @@ def train_parser() -> argparse.ArgumentParser:
     parser.add_argument("--resume", metavar="RUN_DIR", default=None,
                         help="continue an interrupted run from its newest checkpoint")
     parser.add_argument("--init-from", metavar="CHECKPOINT", default=None,
-                        help="fine-tune: start from a checkpoint's (or a run's newest) params")
+                        help="fine-tune: start from a checkpoint's (or a run's newest) params, or "
+                             "from a policy file (.npz; its value network starts fresh)")
     parser.add_argument("--config", metavar="FILE", default=None,
                         help='JSON file {"ppo": {...}, "task": {...}}; flags override it')
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

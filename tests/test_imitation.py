@@ -1,6 +1,6 @@
 """Imitation (DAgger) of the scripted grasp into the paper's policy network: a tiny run on CPU
 (2 episodes an iteration, a few hundred Adam steps) checks the loop and the policy file it writes;
-the shipped policy is the full run (policies/panda_lift.md)."""
+the full run is policies/panda_lift_imitation.npz (policies/panda_lift_imitation.md)."""
 
 import json
 import subprocess

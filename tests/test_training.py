@@ -108,13 +108,13 @@ def test_fine_tune_from_a_policy_file_starts_from_its_network_and_normaliser(tmp
     where it started."""
     from mjx_grasp import NumpyPolicy
 
-    shipped = ROOT / "policies" / "panda_lift.npz"
-    file_policy = NumpyPolicy.load(shipped)
+    imitated = ROOT / "policies" / "panda_lift_imitation.npz"
+    file_policy = NumpyPolicy.load(imitated)
     config = tiny_config()
     config = dataclasses.replace(config, ppo=dataclasses.replace(config.ppo, learning_rate=1e-9))
-    training.train(tmp_path / "ft", config, init_from=shipped, show_progress=False)
+    training.train(tmp_path / "ft", config, init_from=imitated, show_progress=False)
     saved = json.loads((tmp_path / "ft" / "config.json").read_text())
-    assert saved["restored_from"] == str(shipped)
+    assert saved["restored_from"] == str(imitated)
     (normaliser, policy, _), _ = training.load_params(tmp_path / "ft")
     layers = [policy["params"][f"hidden_{i}"] for i in range(3)]
     for layer, kernel, bias in zip(layers, file_policy.kernels, file_policy.biases):
@@ -187,8 +187,8 @@ def _cli(*args, cwd=ROOT):
     (["--task.reward.nope", "1"], "unrecognized arguments"),
     (["--eval_action_rule", "median"], "eval_action_rule must be tanh_mean or squashed_mean"),
     (["--init-from", "missing.npz"], "policy file not found"),
-    (["--init-from", str(ROOT / "policies" / "panda_lift.npz"), "--policy_hidden_layer_sizes", "32,32"],
-     "is not the run's"),
+    (["--init-from", str(ROOT / "policies" / "panda_lift_imitation.npz"),
+      "--policy_hidden_layer_sizes", "32,32"], "is not the run's"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, message):
     out = _cli("--run-dir", str(tmp_path / "run"), *args)
