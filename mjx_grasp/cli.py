@@ -325,6 +325,8 @@ def imitate_main(argv: Sequence[str]) -> int:
         fail(parser.prog, f"policy file name must end in .npz: {args.output}")
     from mjx_grasp.config import default_config, override
 
+    if ("object" in task_over or "object_xml" in task_over) and "objects" not in task_over:
+        task_over["objects"] = ()  # the one object asked for, instead of the default four
     try:
         task_config = override(default_config(), {**TRAINING_STARTS, **task_over})
         config = override(ImitationConfig(), imitation_over)

@@ -65,6 +65,8 @@ def test_the_exported_file_acts_as_the_network(tiny_run, tmp_path):
     (["-o", "p.npz", "--episodes", "0"], "--episodes must be > 0"),
     (["-o", "p.npz", "--iterations", "x"], "expected int"),
     (["-o", "p.npz", "--task.objects", "cube,banana"], "unknown object 'banana'"),
+    # a user's object replaces the default four (and is checked first)
+    (["-o", "p.npz", "--task.object_xml", "missing.xml"], "object file not found: missing.xml"),
 ])
 def test_bad_imitate_arguments_are_one_line_and_exit_2(args, message, tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "train.py"), "imitate", *args], cwd=tmp_path,
