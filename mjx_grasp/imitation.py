@@ -53,15 +53,16 @@ class ImitationConfig:
 
 # ---- the network in NumPy -------------------------------------------------------------------------
 
+def as_policy(params) -> policy_file.NumpyPolicy:
+    """The params as a NumpyPolicy (tanh of the Gaussian mean), the network replay runs."""
+    mean, std, layers = params
+    return policy_file.NumpyPolicy(mean, std, [k for k, _ in layers], [b for _, b in layers], "relu",
+                                   {"action_rule": "tanh_mean"})
+
+
 def act(params, obs: np.ndarray) -> np.ndarray:
     """(..., 46) observations -> (..., 8) actions, tanh of the Gaussian mean."""
-    mean, std, layers = params
-    x = (np.asarray(obs, dtype=np.float32) - mean) / std
-    for i, (k, b) in enumerate(layers):
-        x = x @ k + b
-        if i < len(layers) - 1:
-            x = np.maximum(x, 0.0)
-    return np.tanh(x[..., : task.ACTION_SIZE])
+    return as_policy(params)(obs)
 
 
 # ---- rollouts ---------------------------------------------------------------------------------------
@@ -73,6 +74,7 @@ def rollouts(task_config: TaskConfig, episodes: int, seed: int, params=None, noi
     in those states (N, 8), successful episodes)."""
     rng = np.random.default_rng(seed)
     twin, expert = CpuTwin(task_config), ScriptedGrasp(expert_config)
+    policy = None if params is None else as_policy(params)
     observations, labels, successes = [], [], 0
     arm = (np.arange(task.ACTION_SIZE) < 7).astype(np.float32)
     for _ in range(episodes):
@@ -81,7 +83,7 @@ def rollouts(task_config: TaskConfig, episodes: int, seed: int, params=None, noi
             label = expert(twin)
             observations.append(obs)
             labels.append(label)
-            action = label if params is None else act(params, obs)
+            action = label if policy is None else policy(obs)
             if noise:
                 action = action + noise * arm * rng.standard_normal(task.ACTION_SIZE).astype(np.float32)
             result = twin.step(action)
@@ -92,14 +94,10 @@ def rollouts(task_config: TaskConfig, episodes: int, seed: int, params=None, noi
     return np.asarray(observations, np.float32), np.asarray(labels, np.float32), successes
 
 
-def _rollout_job(job):
-    return rollouts(*job)
-
-
 def _collect(pool, task_config, episodes, seed, params, noise, workers):
     shares = [episodes // workers + (i < episodes % workers) for i in range(workers)]
     jobs = [(task_config, n, seed * 1009 + i, params, noise) for i, n in enumerate(shares) if n]
-    parts = pool.map(_rollout_job, jobs) if pool is not None else [_rollout_job(j) for j in jobs]
+    parts = pool.starmap(rollouts, jobs) if pool is not None else [rollouts(*j) for j in jobs]
     return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
             sum(p[2] for p in parts))
 

@@ -595,6 +595,7 @@ def train(
         if stop_requested():
             raise KeyboardInterrupt  # after the save, before this epoch's evaluation
 
+    from_file = restore is not None and restore.suffix == ".npz"  # a policy file, not a checkpoint
     kwargs = dict(
         num_timesteps=remaining,
         num_envs=ppo.num_envs,
@@ -626,11 +627,10 @@ def train(
         training_metrics_steps=log_every,
         progress_fn=progress_fn,
         policy_params_fn=policy_params_fn,
+        restore_checkpoint_path=str(restore) if restore and not from_file else None,
         # A policy file has no value network: the value params start fresh.
-        restore_checkpoint_path=str(restore) if restore and restore.suffix != ".npz" else None,
-        restore_params=(*policy_file_params(restore, ppo), None)
-        if restore and restore.suffix == ".npz" else None,
-        restore_value_fn=not (restore and restore.suffix == ".npz"),
+        restore_params=(*policy_file_params(restore, ppo), None) if from_file else None,
+        restore_value_fn=not from_file,
         # Brax evaluates on process 0 alone while the other processes wait for it in their next
         # collective; on CPUs (gloo) that wait outlasts its time-out. Multi-process runs log
         # training-episode success (episode/success_delta) instead.
