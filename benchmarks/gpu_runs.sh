@@ -12,7 +12,7 @@
 #               trained one; its value network starts fresh) with the settings that slowed the
 #               loss in CPU fine-tunes (README, Status): learning rate 1e-4, entropy cost 0,
 #               60-step unrolls (batch 1024 x 4 minibatches, 4 updates), 512 evaluation envs,
-#               30 evaluations
+#               30 evaluations, acting by tanh of the mean as the policy files do
 # The others with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
 # learning rate 1e-3, discount 0.97, entropy cost 2e-2, 8 updates a batch) but for the iteration size
 # (below).
@@ -86,7 +86,7 @@ has nominal && launch nominal --task.reward.dist_scale 2.5 --task.reward.lift 2
 has randomized_ft && launch randomized_ft --task.reward.dist_scale 2.5 --task.reward.lift 2 \
   "${randomized[@]}" --init-from "${INIT:?INIT=CHECKPOINT for randomized_ft}" --learning_rate 1e-4 \
   --entropy_cost 0 --unroll_length 60 --batch_size 1024 --num_minibatches 4 \
-  --num_updates_per_batch 4 --num_eval_envs 512 --num_evals 30
+  --num_updates_per_batch 4 --num_eval_envs 512 --num_evals 30 --eval_action_rule tanh_mean
 has randomized && launch randomized --task.reward.dist_scale 2.5 --task.reward.lift 2 "${randomized[@]}"
 # Every minute a fresh archive of each run, so that a call cut short (device time running out, the
 # machine taken back) still brings back what it had.
