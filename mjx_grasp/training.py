@@ -31,6 +31,9 @@ from mjx_grasp import compat  # noqa: E402
 from mjx_grasp.config import TaskConfig, default_config, from_dict, override  # noqa: E402
 
 
+LEARNING_RATE_SCHEDULES = ("none", "adaptive_kl")
+
+
 class ConfigError(ValueError):
     """A training setting that cannot work; the message is one line for a user."""
 
@@ -58,6 +61,16 @@ class PPOConfig:
     clipping_epsilon: float = 0.2  # the paper's epsilon
     reward_scaling: float = 1.0
     max_grad_norm: float = 1.0
+    vf_loss_coefficient: float = 0.5  # Brax's
+    normalize_advantage: bool = True  # Brax's: advantages to zero mean, unit variance per minibatch
+    clipping_epsilon_value: float | None = None  # clip the value loss as PPO clips the policy's
+    # "none" (a fixed learning rate) or "adaptive_kl" (Brax's: divided by 1.5 while the policy's KL
+    # per minibatch exceeds twice desired_kl, multiplied by 1.5 while below half of it; kept in
+    # [learning_rate_min, learning_rate_max]).
+    learning_rate_schedule: str = "none"
+    desired_kl: float = 0.01
+    learning_rate_min: float = 1e-5
+    learning_rate_max: float = 1e-2
     normalize_observations: bool = True  # running mean/variance, as in the paper
     policy_hidden_layer_sizes: tuple[int, ...] = (64, 64)  # 46 -> 64 -> 64 -> 16
     value_hidden_layer_sizes: tuple[int, ...] = (128,)  # 46 -> 128 -> 1
@@ -125,6 +138,14 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
         raise ConfigError(f"target_success must be in (0, 1], got {ppo.target_success}")
     if task.episode_length <= 0:
         raise ConfigError(f"episode_length must be positive, got {task.episode_length}")
+    if ppo.learning_rate_schedule not in LEARNING_RATE_SCHEDULES:
+        raise ConfigError(f"learning_rate_schedule must be {' or '.join(LEARNING_RATE_SCHEDULES)}, "
+                          f"got {ppo.learning_rate_schedule!r}")
+    if ppo.learning_rate_schedule == "adaptive_kl" and not (
+            0 < ppo.learning_rate_min <= ppo.learning_rate <= ppo.learning_rate_max):
+        raise ConfigError(
+            f"adaptive_kl needs 0 < learning_rate_min <= learning_rate <= learning_rate_max, got "
+            f"{ppo.learning_rate_min}, {ppo.learning_rate}, {ppo.learning_rate_max}")
     from mjx_grasp.policy_file import ACTION_RULES
 
     if ppo.eval_action_rule not in ACTION_RULES:
@@ -612,6 +633,14 @@ def train(
         clipping_epsilon=ppo.clipping_epsilon,
         reward_scaling=ppo.reward_scaling,
         max_grad_norm=ppo.max_grad_norm,
+        vf_loss_coefficient=ppo.vf_loss_coefficient,
+        normalize_advantage=ppo.normalize_advantage,
+        clipping_epsilon_value=ppo.clipping_epsilon_value,
+        learning_rate_schedule=(None if ppo.learning_rate_schedule == "none"
+                                else ppo.learning_rate_schedule.upper()),
+        desired_kl=ppo.desired_kl,
+        learning_rate_schedule_min_lr=ppo.learning_rate_min,
+        learning_rate_schedule_max_lr=ppo.learning_rate_max,
         normalize_observations=ppo.normalize_observations,
         network_factory=factory,
         seed=ppo.seed + start_step,  # a resumed run draws fresh episodes

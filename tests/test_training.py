@@ -125,6 +125,21 @@ def test_fine_tune_from_a_policy_file_starts_from_its_network_and_normaliser(tmp
     np.testing.assert_allclose(normaliser.std, file_policy.obs_std, rtol=0.01, atol=1e-4)
 
 
+def test_brax_s_other_ppo_settings_reach_its_trainer(tmp_path):
+    """The adaptive-KL learning rate moves away from the configured one, inside its bounds; the
+    value-loss clip is accepted on the way through."""
+    config = tiny_config()
+    config = dataclasses.replace(config, ppo=dataclasses.replace(
+        config.ppo, learning_rate=1e-3, learning_rate_schedule="adaptive_kl", desired_kl=1e-6,
+        learning_rate_min=1e-5, learning_rate_max=1e-2, clipping_epsilon_value=0.2))
+    training.train(tmp_path / "kl", config, show_progress=False)
+    rates = [r["training/learning_rate"] for r in _records(tmp_path / "kl")
+             if "training/learning_rate" in r]
+    # (float32, averaged over the minibatches of a log interval)
+    assert rates and all(1e-5 * 0.999 <= rate <= 1e-2 * 1.001 for rate in rates), rates
+    assert any(abs(rate - 1e-3) > 1e-6 for rate in rates), rates
+
+
 def test_a_stop_request_ends_the_run_after_the_epoch_in_flight(tmp_path):
     # What train.py's SIGTERM handler does: the run ends between epochs, not inside one, with that
     # epoch's checkpoint and the run's summary written.
@@ -186,6 +201,7 @@ def _cli(*args, cwd=ROOT):
     (["--task.objects", "cube,banana"], "unknown object 'banana'"),
     (["--task.reward.nope", "1"], "unrecognized arguments"),
     (["--eval_action_rule", "median"], "eval_action_rule must be tanh_mean or squashed_mean"),
+    (["--learning_rate_schedule", "cosine"], "learning_rate_schedule must be none or adaptive_kl"),
     (["--init-from", "missing.npz"], "policy file not found"),
     (["--init-from", str(ROOT / "policies" / "panda_lift_imitation.npz"),
       "--policy_hidden_layer_sizes", "32,32"], "is not the run's"),
