@@ -53,6 +53,7 @@ PPO_HELP = {
     "log_every_steps": "env steps between training-metric logs (0: about 200 per run)",
     "matmul_precision": "jax_default_matmul_precision (highest avoids TF32)",
     "devices": "number of GPUs to use (default: all)",
+    "init_policy_std": "with --init-from FILE.npz: start the policy's std at this (default: the file's)",
     "target_success": "stop once an evaluation reaches this success rate, e.g. 0.95",
 }
 

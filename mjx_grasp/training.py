@@ -21,6 +21,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mjx_grasp import xla
 
 xla.configure_for_cpu()
@@ -91,6 +93,9 @@ class PPOConfig:
     matmul_precision: str = "highest"
     devices: int | None = None  # GPUs to spread envs over; None = all visible
     target_success: float | None = None  # stop once an evaluation reaches this success rate
+    # With --init-from FILE.npz: the std of the policy's Gaussian (pre-tanh) set to this for every
+    # action at the start, in place of the file's (train.py imitate writes 0.05). None: the file's.
+    init_policy_std: float | None = None
 
     def env_steps_per_update(self) -> int:
         return self.batch_size * self.unroll_length * self.num_minibatches
@@ -134,6 +139,8 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
             raise ConfigError(f"num_envs ({ppo.num_envs}) must divide evenly over {use} devices")
         if ppo.batch_size % use:
             raise ConfigError(f"batch_size ({ppo.batch_size}) must divide evenly over {use} devices")
+    if ppo.init_policy_std is not None and not ppo.init_policy_std > 0.01:
+        raise ConfigError(f"init_policy_std must be above 0.01, got {ppo.init_policy_std}")
     if ppo.target_success is not None and not 0 < ppo.target_success <= 1:
         raise ConfigError(f"target_success must be in (0, 1], got {ppo.target_success}")
     if task.episode_length <= 0:
@@ -212,8 +219,17 @@ def policy_file_params(path: str | Path, ppo: "PPOConfig"):
     state = state.replace(count=count, mean=jnp.asarray(policy.obs_mean),
                           std=jnp.asarray(policy.obs_std),
                           summed_variance=jnp.asarray(policy.obs_std) ** 2 * n)
+    kernels, biases = list(policy.kernels), list(policy.biases)
+    if ppo.init_policy_std is not None:
+        from mjx_grasp.policy_file import MIN_STD
+
+        # The last layer's second half is the std head: softplus(raw) + MIN_STD = init_policy_std
+        kernels[-1] = kernels[-1].copy()
+        biases[-1] = biases[-1].copy()
+        kernels[-1][:, task.ACTION_SIZE:] = 0.0
+        biases[-1][task.ACTION_SIZE:] = np.log(np.expm1(ppo.init_policy_std - MIN_STD))
     layers = {f"hidden_{i}": {"kernel": jnp.asarray(k), "bias": jnp.asarray(b)}
-              for i, (k, b) in enumerate(zip(policy.kernels, policy.biases))}
+              for i, (k, b) in enumerate(zip(kernels, biases))}
     return state, {"params": layers}
 
 
@@ -507,6 +523,8 @@ def prepare_run(
         raise ConfigError(str(err)) from None
     if restore is not None and restore.suffix == ".npz":
         policy_file_params(restore, config.ppo)
+    elif config.ppo.init_policy_std is not None and not resume:
+        raise ConfigError("init_policy_std sets a policy file's std: it needs --init-from FILE.npz")
     if start_step >= config.ppo.num_timesteps:
         raise ConfigError(f"{run_dir} already reached {start_step} of "
                           f"{config.ppo.num_timesteps} steps: raise --num_timesteps to go on")

@@ -140,6 +140,27 @@ def test_brax_s_other_ppo_settings_reach_its_trainer(tmp_path):
     assert any(abs(rate - 1e-3) > 1e-6 for rate in rates), rates
 
 
+def test_a_policy_file_s_std_can_be_set_for_the_fine_tune():
+    """`--init_policy_std 0.3`: the same means, every action's Gaussian std 0.3 (pre-tanh) whatever
+    the observation (the imitation file's is 0.05, too narrow for PPO's first updates: README)."""
+    from mjx_grasp import task
+    from mjx_grasp.policy_file import MIN_STD
+
+    imitated = ROOT / "policies" / "panda_lift_imitation.npz"
+    _, params = training.policy_file_params(imitated, training.PPOConfig(init_policy_std=0.3))
+    _, as_filed = training.policy_file_params(imitated, training.PPOConfig())
+    last, filed = params["params"]["hidden_2"], as_filed["params"]["hidden_2"]
+    n = task.ACTION_SIZE
+    np.testing.assert_array_equal(last["kernel"][:, :n], filed["kernel"][:, :n])
+    np.testing.assert_array_equal(last["bias"][:n], filed["bias"][:n])
+    assert not np.any(last["kernel"][:, n:])
+    std = np.logaddexp(np.asarray(last["bias"][n:]), 0.0) + MIN_STD
+    np.testing.assert_allclose(std, 0.3, rtol=1e-5)
+    assert not np.any(filed["kernel"][:, n:])  # the file's own: 0.05 everywhere
+    np.testing.assert_allclose(np.logaddexp(np.asarray(filed["bias"][n:]), 0.0) + MIN_STD, 0.05,
+                               rtol=1e-4)
+
+
 def test_a_stop_request_ends_the_run_after_the_epoch_in_flight(tmp_path):
     # What train.py's SIGTERM handler does: the run ends between epochs, not inside one, with that
     # epoch's checkpoint and the run's summary written.
@@ -202,6 +223,7 @@ def _cli(*args, cwd=ROOT):
     (["--task.reward.nope", "1"], "unrecognized arguments"),
     (["--eval_action_rule", "median"], "eval_action_rule must be tanh_mean or squashed_mean"),
     (["--learning_rate_schedule", "cosine"], "learning_rate_schedule must be none or adaptive_kl"),
+    (["--init_policy_std", "0.3"], "needs --init-from FILE.npz"),
     (["--init-from", "missing.npz"], "policy file not found"),
     (["--init-from", str(ROOT / "policies" / "panda_lift_imitation.npz"),
       "--policy_hidden_layer_sizes", "32,32"], "is not the run's"),
