@@ -96,6 +96,10 @@ class PPOConfig:
     # With --init-from FILE.npz: the std of the policy's Gaussian (pre-tanh) set to this for every
     # action at the start, in place of the file's (train.py imitate writes 0.05). None: the file's.
     init_policy_std: float | None = None
+    # With --init-from FILE.npz: how many observations the file's normaliser statistics count as.
+    # Brax's running mean and variance then move by (new observations) / (count): 1M lets them
+    # drift towards the new task's; 10**12 keeps them the file's.
+    init_normaliser_count: int = 1_000_000
 
     def env_steps_per_update(self) -> int:
         return self.batch_size * self.unroll_length * self.num_minibatches
@@ -139,6 +143,8 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
             raise ConfigError(f"num_envs ({ppo.num_envs}) must divide evenly over {use} devices")
         if ppo.batch_size % use:
             raise ConfigError(f"batch_size ({ppo.batch_size}) must divide evenly over {use} devices")
+    if ppo.init_normaliser_count < 1 or ppo.init_normaliser_count >= 2**63:
+        raise ConfigError(f"init_normaliser_count must be in [1, 2**63), got {ppo.init_normaliser_count}")
     if ppo.init_policy_std is not None and not ppo.init_policy_std > 0.01:
         raise ConfigError(f"init_policy_std must be above 0.01, got {ppo.init_policy_std}")
     if ppo.target_success is not None and not 0 < ppo.target_success <= 1:
@@ -186,11 +192,6 @@ def latest_checkpoint(path: str | Path) -> Path | None:
     return None
 
 
-#: How many observations a policy file's normaliser counts as when PPO starts from it (Brax goes on
-#: updating mean and variance from rollouts; a large count makes the file's statistics move slowly).
-POLICY_FILE_NORMALISER_COUNT = 1_000_000
-
-
 def policy_file_params(path: str | Path, ppo: "PPOConfig"):
     """(normaliser state, policy params) in Brax's structures from a policy file, to start PPO
     from (e.g. from `train.py imitate`). ConfigError (one line) if the file does not fit `ppo`'s
@@ -212,13 +213,16 @@ def policy_file_params(path: str | Path, ppo: "PPOConfig"):
         raise ConfigError(f"{path}: its network ({policy.activation}, hidden {list(hidden)}) is not "
                           f"the run's (relu, --policy_hidden_layer_sizes "
                           f"{','.join(map(str, ppo.policy_hidden_layer_sizes))})")
-    n = POLICY_FILE_NORMALISER_COUNT
+    n = ppo.init_normaliser_count
     state = running_statistics.init_state(specs.Array((task.OBSERVATION_SIZE,), jnp.float32))
-    count = (brax_types.UInt64(hi=0, lo=n) if isinstance(state.count, brax_types.UInt64)
-             else jnp.asarray(n, state.count.dtype))
+    if isinstance(state.count, brax_types.UInt64):
+        count = brax_types.UInt64(hi=jnp.asarray(n >> 32, jnp.asarray(state.count.hi).dtype),
+                                  lo=jnp.asarray(n & 0xFFFFFFFF, jnp.asarray(state.count.lo).dtype))
+    else:
+        count = jnp.asarray(n, state.count.dtype)
     state = state.replace(count=count, mean=jnp.asarray(policy.obs_mean),
                           std=jnp.asarray(policy.obs_std),
-                          summed_variance=jnp.asarray(policy.obs_std) ** 2 * n)
+                          summed_variance=jnp.asarray(policy.obs_std) ** 2 * float(n))
     kernels, biases = list(policy.kernels), list(policy.biases)
     if ppo.init_policy_std is not None:
         from mjx_grasp.policy_file import MIN_STD

@@ -161,6 +161,25 @@ def test_a_policy_file_s_std_can_be_set_for_the_fine_tune():
                                rtol=1e-4)
 
 
+def test_a_policy_file_s_normaliser_counts_as_many_observations_as_asked():
+    """`--init_normaliser_count`: Brax's running statistics start at the file's mean and std as if
+    they had seen that many observations (10**12, past 32 bits: the file's statistics stay)."""
+    from mjx_grasp import NumpyPolicy
+
+    imitated = ROOT / "policies" / "panda_lift_imitation.npz"
+    file_policy = NumpyPolicy.load(imitated)
+    for count in (1_000_000, 10**12):
+        state, _ = training.policy_file_params(
+            imitated, training.PPOConfig(init_normaliser_count=count))
+        counted = state.count if not hasattr(state.count, "hi") else (
+            int(state.count.hi) * 2**32 + int(state.count.lo))
+        assert int(counted) == count
+        np.testing.assert_allclose(state.mean, file_policy.obs_mean)
+        # Welford's sum of squared deviations: what gives back the file's std at this count
+        np.testing.assert_allclose(np.sqrt(np.asarray(state.summed_variance) / count),
+                                   file_policy.obs_std, rtol=1e-5)
+
+
 def test_a_stop_request_ends_the_run_after_the_epoch_in_flight(tmp_path):
     # What train.py's SIGTERM handler does: the run ends between epochs, not inside one, with that
     # epoch's checkpoint and the run's summary written.
@@ -224,6 +243,7 @@ def _cli(*args, cwd=ROOT):
     (["--eval_action_rule", "median"], "eval_action_rule must be tanh_mean or squashed_mean"),
     (["--learning_rate_schedule", "cosine"], "learning_rate_schedule must be none or adaptive_kl"),
     (["--init_policy_std", "0.3"], "needs --init-from FILE.npz"),
+    (["--init_normaliser_count", "0"], "init_normaliser_count must be in [1, 2**63)"),
     (["--init-from", "missing.npz"], "policy file not found"),
     (["--init-from", str(ROOT / "policies" / "panda_lift_imitation.npz"),
       "--policy_hidden_layer_sizes", "32,32"], "is not the run's"),
