@@ -13,9 +13,11 @@
 #               loss in CPU fine-tunes (README, Status): learning rate 1e-4, entropy cost 0,
 #               60-step unrolls (batch 1024 x 4 minibatches, 4 updates), 512 evaluation envs,
 #               30 evaluations, acting by tanh of the mean as the policy files do
-#               (INIT_STD, default 0.3: a policy file's std set to it at the start; on CPU the
-#               imitation file's own 0.05 made PPO's first updates change the policy by a KL of
-#               35 per minibatch, and 0.3 by 0.08)
+#               With a policy file: INIT_STD (default 0.3), its std set to it at the start (on
+#               CPU the imitation file's own 0.05 made PPO's first updates change the policy by a
+#               KL of 35 per minibatch, 0.3 by 0.08), and INIT_COUNT (default 10**12), what its
+#               normaliser statistics count as: kept, since in the ninth session's GPU run
+#               (1M) their drift alone cost 9 of the 42 grid starts the file passed (README)
 #   nominal_ft: only when named in RUNS; the nominal task (the paper's fixed start) fine-tuned from
 #               INIT with the same settings
 # The others with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
@@ -91,9 +93,12 @@ has() { [[ " $runs " == *" $1 "* ]]; }
 has paper && launch paper --task.reward.dist_scale 1
 has nominal && launch nominal --task.reward.dist_scale 2.5 --task.reward.lift 2
 if has nominal_ft || has randomized_ft; then : "${INIT:?INIT=CHECKPOINT or policy file for the fine-tunes}"; fi
-finetune=(--init-from "${INIT:-}" --init_policy_std "${INIT_STD:-0.3}" --learning_rate 1e-4
+finetune=(--init-from "${INIT:-}" --learning_rate 1e-4
           --entropy_cost 0 --unroll_length 60 --batch_size 1024 --num_minibatches 4
           --num_updates_per_batch 4 --num_eval_envs 512 --num_evals 30 --eval_action_rule tanh_mean)
+# a policy file: its std widened, its normaliser kept (see the header)
+[[ "${INIT:-}" == *.npz ]] && finetune+=(--init_policy_std "${INIT_STD:-0.3}"
+                                         --init_normaliser_count "${INIT_COUNT:-1000000000000}")
 has nominal_ft && launch nominal_ft --task.reward.dist_scale 2.5 --task.reward.lift 2 "${finetune[@]}"
 has randomized_ft && launch randomized_ft --task.reward.dist_scale 2.5 --task.reward.lift 2 \
   "${randomized[@]}" "${finetune[@]}"
