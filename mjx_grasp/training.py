@@ -527,8 +527,10 @@ def prepare_run(
         raise ConfigError(str(err)) from None
     if restore is not None and restore.suffix == ".npz":
         policy_file_params(restore, config.ppo)
-    elif config.ppo.init_policy_std is not None and not resume:
-        raise ConfigError("init_policy_std sets a policy file's std: it needs --init-from FILE.npz")
+    elif not resume and (config.ppo.init_policy_std is not None or config.ppo.init_normaliser_count
+                         != PPOConfig.init_normaliser_count):
+        raise ConfigError("init_policy_std and init_normaliser_count set how a policy file starts: "
+                          "they need --init-from FILE.npz")
     if start_step >= config.ppo.num_timesteps:
         raise ConfigError(f"{run_dir} already reached {start_step} of "
                           f"{config.ppo.num_timesteps} steps: raise --num_timesteps to go on")

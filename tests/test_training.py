@@ -163,7 +163,7 @@ def test_a_policy_file_s_std_can_be_set_for_the_fine_tune():
 
 def test_a_policy_file_s_normaliser_counts_as_many_observations_as_asked():
     """`--init_normaliser_count`: Brax's running statistics start at the file's mean and std as if
-    they had seen that many observations (10**12, past 32 bits: the file's statistics stay)."""
+    they had seen that many observations (10**12 takes both 32-bit halves of Brax's count)."""
     from mjx_grasp import NumpyPolicy
 
     imitated = ROOT / "policies" / "panda_lift_imitation.npz"
@@ -242,7 +242,8 @@ def _cli(*args, cwd=ROOT):
     (["--task.reward.nope", "1"], "unrecognized arguments"),
     (["--eval_action_rule", "median"], "eval_action_rule must be tanh_mean or squashed_mean"),
     (["--learning_rate_schedule", "cosine"], "learning_rate_schedule must be none or adaptive_kl"),
-    (["--init_policy_std", "0.3"], "needs --init-from FILE.npz"),
+    (["--init_policy_std", "0.3"], "need --init-from FILE.npz"),
+    (["--init_normaliser_count", "5"], "need --init-from FILE.npz"),
     (["--init_normaliser_count", "0"], "init_normaliser_count must be in [1, 2**63)"),
     (["--init-from", "missing.npz"], "policy file not found"),
     (["--init-from", str(ROOT / "policies" / "panda_lift_imitation.npz"),
