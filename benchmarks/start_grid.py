@@ -16,9 +16,10 @@ from mjx_grasp.evaluation import Case, run_case
 OBJECTS = ("cube", "small_cube", "cylinder", "screwdriver")
 OFFSETS = ((0.0, 0.0), (0.06, 0.06), (-0.06, 0.06), (0.06, -0.06), (-0.06, -0.06),
            (0.0, 0.1), (0.0, -0.1))
+SEEDS = 2  # noise seeds per object and offset
 
 
-def grid_successes(policy: NumpyPolicy, seeds: int = 2, first_seed: int = 500) -> dict[str, int]:
+def grid_successes(policy: NumpyPolicy, seeds: int = SEEDS, first_seed: int = 500) -> dict[str, int]:
     """Successful episodes per object (of len(OFFSETS) * seeds)."""
     return {obj: sum(trial.success
                      for offset in OFFSETS
@@ -35,7 +36,7 @@ def main() -> None:
         per_object = grid_successes(NumpyPolicy.load(path))
         print(json.dumps({"policy": path, "successes": per_object,
                           "total": sum(per_object.values()),
-                          "episodes": len(OBJECTS) * len(OFFSETS) * 2}))
+                          "episodes": len(OBJECTS) * len(OFFSETS) * SEEDS}))
 
 
 if __name__ == "__main__":

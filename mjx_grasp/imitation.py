@@ -210,13 +210,8 @@ def dagger(config: ImitationConfig | None = None, task_config: TaskConfig | None
 def export(path: str | Path, params, task_config: TaskConfig, training: Mapping[str, Any]) -> Path:
     """Write params as a policy file (action rule tanh_mean; the std head set to FILE_STD)."""
     mean, std, layers = params
-    kernels = [np.asarray(k, np.float32) for k, _ in layers]
-    biases = [np.asarray(b, np.float32) for _, b in layers]
-    kernels[-1] = kernels[-1].copy()
-    biases[-1] = biases[-1].copy()
-    kernels[-1][:, task.ACTION_SIZE:] = 0.0
-    # softplus(raw) + MIN_STD = FILE_STD
-    biases[-1][task.ACTION_SIZE:] = np.log(np.expm1(FILE_STD - policy_file.MIN_STD))
+    kernels, biases = policy_file.with_constant_std([k for k, _ in layers], [b for _, b in layers],
+                                                    FILE_STD)
     arrays = {"obs_mean": np.asarray(mean, np.float32), "obs_std": np.asarray(std, np.float32),
               "layer_count": np.int64(len(layers))}
     for i, (k, b) in enumerate(zip(kernels, biases)):

@@ -159,6 +159,18 @@ class NumpyPolicy:
                 f"actions; the task has {observation_size} and {action_size}")
 
 
+def with_constant_std(kernels, biases, std: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Float32 copies of a policy's layers whose std head (the last layer's second half) gives
+    `std` for every action whatever the observation: its weights zero, softplus(bias) + MIN_STD =
+    std."""
+    kernels = [np.array(k, dtype=np.float32) for k in kernels]
+    biases = [np.array(b, dtype=np.float32) for b in biases]
+    actions = kernels[-1].shape[1] // 2
+    kernels[-1][:, actions:] = 0.0
+    biases[-1][actions:] = np.log(np.expm1(std - MIN_STD))
+    return kernels, biases
+
+
 def policy_arrays(params) -> dict[str, Any]:
     """The arrays of a Brax PPO (normaliser, policy, value) params tuple, by policy-file name."""
     normalizer, policy = params[0], params[1]

@@ -21,8 +21,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from mjx_grasp import xla
 
 xla.configure_for_cpu()
@@ -201,7 +199,7 @@ def policy_file_params(path: str | Path, ppo: "PPOConfig"):
     from brax.training.acme import running_statistics, specs
 
     from mjx_grasp import task
-    from mjx_grasp.policy_file import NumpyPolicy, PolicyFileError
+    from mjx_grasp.policy_file import NumpyPolicy, PolicyFileError, with_constant_std
 
     try:
         policy = NumpyPolicy.load(path)
@@ -223,15 +221,9 @@ def policy_file_params(path: str | Path, ppo: "PPOConfig"):
     state = state.replace(count=count, mean=jnp.asarray(policy.obs_mean),
                           std=jnp.asarray(policy.obs_std),
                           summed_variance=jnp.asarray(policy.obs_std) ** 2 * float(n))
-    kernels, biases = list(policy.kernels), list(policy.biases)
+    kernels, biases = policy.kernels, policy.biases
     if ppo.init_policy_std is not None:
-        from mjx_grasp.policy_file import MIN_STD
-
-        # The last layer's second half is the std head: softplus(raw) + MIN_STD = init_policy_std
-        kernels[-1] = kernels[-1].copy()
-        biases[-1] = biases[-1].copy()
-        kernels[-1][:, task.ACTION_SIZE:] = 0.0
-        biases[-1][task.ACTION_SIZE:] = np.log(np.expm1(ppo.init_policy_std - MIN_STD))
+        kernels, biases = with_constant_std(kernels, biases, ppo.init_policy_std)
     layers = {f"hidden_{i}": {"kernel": jnp.asarray(k), "bias": jnp.asarray(b)}
               for i, (k, b) in enumerate(zip(kernels, biases))}
     return state, {"params": layers}
