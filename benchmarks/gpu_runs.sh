@@ -57,9 +57,15 @@ python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mu
 # (last time 4096 evaluation envs took 186 s of a 455 s run).
 # Evaluations act by the squashed Gaussian's mean (README, Status: on CPU, tanh of the mean failed
 # where it and the sampled policy succeeded); the target is reached under that rule.
+# The runs from scratch start their envs out of phase (--stagger_episodes): the tenth session's
+# nominal and paper runs (in lockstep, every iteration's data 5 consecutive steps of all 4096
+# episodes) never reached the lifting phase in 21M steps; on CPU with that iteration shape (256
+# envs) staggered training episodes reached it for a while (and lost it), in lockstep never
+# (README, Status).
 common=(--no-progress --num_envs 4096 --num_eval_envs 1024 --num_timesteps 60000000 --num_evals 20
         --target_success 0.95 --eval_action_rule squashed_mean
         --batch_size 512 --num_minibatches 8 --unroll_length 5)
+scratch=(--stagger_episodes true)
 randomized=(--num_resets_per_eval 1 --task.object_xy_range 0.1,0.1 --task.joint_noise 0.02
             --task.objects cube,small_cube,cylinder,screwdriver)
 mkdir -p runs/dev
@@ -90,8 +96,8 @@ pack() {  # one archive a run into $OUT (what comes back is at most 8 files): fi
 }
 pids=()
 has() { [[ " $runs " == *" $1 "* ]]; }
-has paper && launch paper --task.reward.dist_scale 1
-has nominal && launch nominal --task.reward.dist_scale 2.5 --task.reward.lift 2
+has paper && launch paper --task.reward.dist_scale 1 "${scratch[@]}"
+has nominal && launch nominal --task.reward.dist_scale 2.5 --task.reward.lift 2 "${scratch[@]}"
 if has nominal_ft || has randomized_ft; then : "${INIT:?INIT=CHECKPOINT or policy file for the fine-tunes}"; fi
 finetune=(--init-from "${INIT:-}" --learning_rate 1e-4
           --entropy_cost 0 --unroll_length 60 --batch_size 1024 --num_minibatches 4
@@ -102,7 +108,8 @@ finetune=(--init-from "${INIT:-}" --learning_rate 1e-4
 has nominal_ft && launch nominal_ft --task.reward.dist_scale 2.5 --task.reward.lift 2 "${finetune[@]}"
 has randomized_ft && launch randomized_ft --task.reward.dist_scale 2.5 --task.reward.lift 2 \
   "${randomized[@]}" "${finetune[@]}"
-has randomized && launch randomized --task.reward.dist_scale 2.5 --task.reward.lift 2 "${randomized[@]}"
+has randomized && launch randomized --task.reward.dist_scale 2.5 --task.reward.lift 2 "${randomized[@]}" \
+  "${scratch[@]}"
 # Every minute a fresh archive of each run, so that a call cut short (device time running out, the
 # machine taken back) still brings back what it had.
 (while sleep 60; do for name in $runs; do pack "$name"; done; done) &

@@ -55,6 +55,7 @@ PPO_HELP = {
     "devices": "number of GPUs to use (default: all)",
     "init_policy_std": "with --init-from FILE.npz: start the policy's std at this (default: the file's)",
     "init_normaliser_count": "with --init-from FILE.npz: observations the file's normaliser counts as (10**12: fixed)",
+    "stagger_episodes": "start each training env's first episode at a random step (envs out of phase)",
     "target_success": "stop once an evaluation reaches this success rate, e.g. 0.95",
 }
 

@@ -98,6 +98,10 @@ class PPOConfig:
     # Brax's running mean and variance then move by (new observations) / (count): 1M lets them
     # drift towards the new task's; 10**12 keeps them the file's.
     init_normaliser_count: int = 1_000_000
+    # Start each training env's first episode at a random step (wrappers.StaggeredEpisodes), so
+    # that the envs' fixed-length episodes run out of phase instead of in lockstep, where one
+    # iteration's unrolls all cover the same few steps of the episode.
+    stagger_episodes: bool = False
 
     def env_steps_per_update(self) -> int:
         return self.batch_size * self.unroll_length * self.num_minibatches
@@ -554,6 +558,7 @@ def train(
 
     # env first: it imports mujoco.mjx with its stdout message about the optional Warp backend
     # silenced, so Brax's own import of it prints nothing into the run's log.
+    from mjx_grasp import wrappers
     from mjx_grasp.env import PandaLift
 
     compat.patch_brax()
@@ -659,6 +664,7 @@ def train(
         learning_rate_schedule_max_lr=ppo.learning_rate_max,
         normalize_observations=ppo.normalize_observations,
         network_factory=factory,
+        wrap_env_fn=wrappers.training_wrap_fn(env, ppo.stagger_episodes),
         seed=ppo.seed + start_step,  # a resumed run draws fresh episodes
         # + the evaluation Brax runs before training. Not with several processes: only process 0
         # evaluates, and the others would wait for it at their first collective longer than CPU

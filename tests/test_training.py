@@ -127,17 +127,22 @@ def test_fine_tune_from_a_policy_file_starts_from_its_network_and_normaliser(tmp
 
 def test_brax_s_other_ppo_settings_reach_its_trainer(tmp_path):
     """The adaptive-KL learning rate moves away from the configured one, inside its bounds; the
-    value-loss clip is accepted on the way through."""
+    value-loss clip is accepted on the way through. Staggered episodes (wrappers.py) reach the
+    training envs: their first episodes end early, the evaluation's last the whole 20 steps."""
     config = tiny_config()
     config = dataclasses.replace(config, ppo=dataclasses.replace(
         config.ppo, learning_rate=1e-3, learning_rate_schedule="adaptive_kl", desired_kl=1e-6,
-        learning_rate_min=1e-5, learning_rate_max=1e-2, clipping_epsilon_value=0.2))
+        learning_rate_min=1e-5, learning_rate_max=1e-2, clipping_epsilon_value=0.2,
+        stagger_episodes=True))
     training.train(tmp_path / "kl", config, show_progress=False)
-    rates = [r["training/learning_rate"] for r in _records(tmp_path / "kl")
-             if "training/learning_rate" in r]
+    records = _records(tmp_path / "kl")
+    rates = [r["training/learning_rate"] for r in records if "training/learning_rate" in r]
     # (float32, averaged over the minibatches of a log interval)
     assert rates and all(1e-5 * 0.999 <= rate <= 1e-2 * 1.001 for rate in rates), rates
     assert any(abs(rate - 1e-3) > 1e-6 for rate in rates), rates
+    train_lengths = [r["episode/length"] for r in records if "episode/length" in r]
+    assert train_lengths and train_lengths[0] < 20, train_lengths  # in lockstep: 20.0
+    assert all(r["eval/avg_episode_length"] == 20 for r in records if r["kind"] == "eval")
 
 
 def test_a_policy_file_s_std_can_be_set_for_the_fine_tune():
