@@ -558,8 +558,8 @@ def train(
 
     # env first: it imports mujoco.mjx with its stdout message about the optional Warp backend
     # silenced, so Brax's own import of it prints nothing into the run's log.
-    from mjx_grasp import wrappers
     from mjx_grasp.env import PandaLift
+    from mjx_grasp import wrappers
 
     compat.patch_brax()
 
