@@ -13,12 +13,12 @@ class StaggeredEpisodes(Wrapper):
     """Starts each env's first episode at a random step count, so that the envs run out of phase.
 
     Wraps Brax's training wrappers (outside its AutoResetWrapper). Without it every env of a
-    fixed-length task starts together and, lacking early ends, stays in step: one PPO iteration
-    of U-step unrolls per env then holds U consecutive steps of the episode for every env (with
-    4096 envs and 5-step unrolls, steps t..t+4 of 600), and all of its updates fit that slice.
-    Here the first episode of each env ends after a uniformly drawn number of steps in
-    [1, episode_length] (Brax marks it as a truncation, which its GAE bootstraps); later ones are
-    full length. Only the first episodes after a reset are shorter.
+    fixed-length task starts together and, lacking early ends, stays in step: a PPO iteration
+    of k U-step unrolls per env then holds the same k*U consecutive steps of every env's episode
+    (gpu_runs.sh's shape, 4096 envs and one 5-step unroll: steps t..t+4 of 600), and all of its
+    updates fit that slice. Here the first episode of each env after a reset ends after a
+    uniformly drawn number of steps in [1, episode_length] (Brax marks it as a truncation, which
+    its GAE bootstraps); later ones are full length.
     """
 
     def __init__(self, env: Env, episode_length: int):
