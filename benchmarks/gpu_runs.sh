@@ -61,11 +61,15 @@ python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mu
 # nominal and paper runs (in lockstep, every iteration's data 5 consecutive steps of all 4096
 # episodes) never reached the lifting phase in 21M steps; on CPU with that iteration shape (256
 # envs) staggered training episodes reached it for a while (and lost it), in lockstep never
-# (README, Status).
+# (README, Status). Staggered too (eleventh session, before the normaliser's floor), the nominal
+# and paper runs never grasped in 30M steps, nor did one with 10-step unrolls (nominal_u10).
 common=(--no-progress --num_envs 4096 --num_eval_envs 1024 --num_timesteps 60000000 --num_evals 20
         --target_success 0.95 --eval_action_rule squashed_mean
         --batch_size 512 --num_minibatches 8 --unroll_length 5)
 scratch=(--stagger_episodes true)
+# At the paper's fixed start every deterministic evaluation episode is the same one: 128 envs
+# tell as much as 1024 (success is 0% or 100%) and take less of the card.
+fixed_start=(--num_eval_envs 128)
 randomized=(--num_resets_per_eval 1 --task.object_xy_range 0.1,0.1 --task.joint_noise 0.02
             --task.objects cube,small_cube,cylinder,screwdriver)
 mkdir -p runs/dev
@@ -96,10 +100,16 @@ pack() {  # one archive a run into $OUT (what comes back is at most 8 files): fi
 }
 pids=()
 has() { [[ " $runs " == *" $1 "* ]]; }
-has paper && launch paper --task.reward.dist_scale 1 "${scratch[@]}"
-has nominal && launch nominal --task.reward.dist_scale 2.5 --task.reward.lift 2 "${scratch[@]}"
+has paper && launch paper --task.reward.dist_scale 1 "${scratch[@]}" "${fixed_start[@]}"
+has nominal && launch nominal --task.reward.dist_scale 2.5 --task.reward.lift 2 "${scratch[@]}" \
+  "${fixed_start[@]}"
+# nominal_u10: only when named in RUNS; nominal with 10-step unrolls (40,960 env steps an iteration),
+# the unroll length of the CPU preset whose run reached the lifting phase (README, Status)
+has nominal_u10 && launch nominal_u10 --task.reward.dist_scale 2.5 --task.reward.lift 2 \
+  --unroll_length 10 "${scratch[@]}"
 if has nominal_ft || has randomized_ft; then : "${INIT:?INIT=CHECKPOINT or policy file for the fine-tunes}"; fi
-finetune=(--init-from "${INIT:-}" --learning_rate 1e-4
+# --obs_std_floor 0: the file's normaliser as it is (the imitation file's smallest std is 0.0065)
+finetune=(--init-from "${INIT:-}" --obs_std_floor 0 --learning_rate 1e-4
           --entropy_cost 0 --unroll_length 60 --batch_size 1024 --num_minibatches 4
           --num_updates_per_batch 4 --num_eval_envs 512 --num_evals 30 --eval_action_rule tanh_mean)
 # a policy file: its std widened, its normaliser kept (see the header)

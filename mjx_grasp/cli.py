@@ -43,6 +43,8 @@ PPO_HELP = {
     "learning_rate_min": "adaptive_kl's lowest learning rate",
     "learning_rate_max": "adaptive_kl's highest learning rate",
     "normalize_observations": "running mean/variance observation normalisation",
+    "obs_std_floor": "least std of the normalisation (0: Brax's own)",
+    "obs_clip": "clip normalised observations to +- this (none: no clip)",
     "policy_hidden_layer_sizes": "policy MLP hidden sizes, e.g. 64,64",
     "value_hidden_layer_sizes": "value MLP hidden sizes, e.g. 128",
     "deterministic_eval": "evaluate deterministically (eval_action_rule), not by sampling",

@@ -3,7 +3,8 @@
 Format "mjx_grasp_policy" version 1 (all arrays float32 unless said):
   format            str, "mjx_grasp_policy"
   version           int, 1
-  obs_mean, obs_std (46,)   observation normaliser: the network sees (obs - mean) / std
+  obs_mean, obs_std (46,)   observation normaliser: the network sees (obs - mean) / std, clipped
+                    to +-obs_clip where the metadata gives one ("obs_clip", a number)
   layer_count       int, number of dense layers L
   kernel_<i>, bias_<i>      layer i's weights (in, out) and bias (out,), i = 0..L-1
   activation        str, applied after every layer but the last ("relu")
@@ -111,6 +112,9 @@ class NumpyPolicy:
 
     def _check_shapes(self, path) -> None:
         check_action_rule(self.action_rule, f"{path}: ")
+        clip = self.metadata.get("obs_clip")
+        if clip is not None and not (isinstance(clip, (int, float)) and clip > 0):
+            raise PolicyFileError(f"{path}: obs_clip must be a positive number, got {clip!r}")
         if self.obs_mean.shape != (self.observation_size,) or self.obs_std.shape != self.obs_mean.shape:
             raise PolicyFileError(f"{path}: normaliser does not match the first layer's input size")
         for i, (k, b) in enumerate(zip(self.kernels, self.biases)):
@@ -121,8 +125,16 @@ class NumpyPolicy:
         if self.kernels[-1].shape[1] % 2:
             raise PolicyFileError(f"{path}: the last layer must give a mean and a std per action")
 
+    @property
+    def obs_clip(self) -> float | None:
+        """Where the normalised observation is clipped (+-), or None."""
+        clip = self.metadata.get("obs_clip")
+        return None if clip is None else float(clip)
+
     def logits(self, obs, xp=np):
         x = (xp.asarray(obs, dtype=xp.float32) - self.obs_mean) / self.obs_std
+        if self.obs_clip is not None:
+            x = xp.clip(x, -self.obs_clip, self.obs_clip)
         act = ACTIVATIONS[self.activation]
         for i, (k, b) in enumerate(zip(self.kernels, self.biases)):
             x = x @ k + b
@@ -171,14 +183,16 @@ def with_constant_std(kernels, biases, std: float) -> tuple[list[np.ndarray], li
     return kernels, biases
 
 
-def policy_arrays(params) -> dict[str, Any]:
-    """The arrays of a Brax PPO (normaliser, policy, value) params tuple, by policy-file name."""
+def policy_arrays(params, obs_std_floor: float = 0.0) -> dict[str, Any]:
+    """The arrays of a Brax PPO (normaliser, policy, value) params tuple, by policy-file name.
+    obs_std_floor: the least std the network was trained with (PPOConfig.obs_std_floor)."""
     normalizer, policy = params[0], params[1]
     layers = policy["params"]
     names = sorted(layers, key=lambda n: int(n.rsplit("_", 1)[-1]))  # hidden_0, hidden_1, ...
     out = {
         "obs_mean": np.asarray(normalizer.mean, dtype=np.float32),
-        "obs_std": np.asarray(normalizer.std, dtype=np.float32),
+        "obs_std": np.maximum(np.asarray(normalizer.std, dtype=np.float32),
+                              np.float32(obs_std_floor)),
         "layer_count": np.int64(len(names)),
     }
     for i, name in enumerate(names):
@@ -225,13 +239,17 @@ def write(path: str | Path, arrays: dict[str, Any], activation: str, metadata: d
 
 
 def export_params(path, params, task_config, activation: str = "relu", training: dict | None = None,
-                  action_rule: str = "tanh_mean"):
-    """Write Brax PPO params as a policy file for a task config."""
+                  action_rule: str = "tanh_mean", obs_std_floor: float = 0.0,
+                  obs_clip: float | None = None):
+    """Write Brax PPO params as a policy file for a task config; obs_std_floor and obs_clip as the
+    run normalised its observations (PPOConfig)."""
     check_action_rule(action_rule)
     meta = task_metadata(task_config)
     meta["training"] = training or {}
     meta["action_rule"] = action_rule
-    return write(path, policy_arrays(params), activation, meta)
+    if obs_clip is not None:
+        meta["obs_clip"] = float(obs_clip)
+    return write(path, policy_arrays(params, obs_std_floor), activation, meta)
 
 
 def export_run(run: str | Path, output: str | Path) -> Path:
@@ -251,4 +269,5 @@ def export_run(run: str | Path, output: str | Path) -> Path:
             len(config.ppo.policy_hidden_layer_sizes) + 1):
         raise PolicyFileError(f"{ckpt}: checkpoint layers do not match the run's network config")
     # The rule the run's evaluations (and so any pick among its checkpoints) used.
-    return export_params(output, params, config.task, "relu", info, config.ppo.eval_action_rule)
+    return export_params(output, params, config.task, "relu", info, config.ppo.eval_action_rule,
+                         config.ppo.obs_std_floor, config.ppo.obs_clip)

@@ -72,6 +72,14 @@ class PPOConfig:
     learning_rate_min: float = 1e-5
     learning_rate_max: float = 1e-2
     normalize_observations: bool = True  # running mean/variance, as in the paper
+    # The normalised observation is (obs - mean) / max(std, obs_std_floor), clipped to +-obs_clip.
+    # Without a floor, what never varied before is blown up the moment it does: at the paper's
+    # fixed start the resting cube's position and orientation had stds of 1e-6 to 3e-4 after 21M
+    # steps (tenth session's GPU runs), so the first touch fed the networks inputs in the
+    # thousands (value loss 8,400, KL 11, policy means of 20 in one interval; README, Status).
+    # 0.01 is 1 cm, 0.01 rad/s, about 1 degree of a quaternion; 10 is SB3's VecNormalize clip.
+    obs_std_floor: float = 0.01
+    obs_clip: float | None = 10.0
     policy_hidden_layer_sizes: tuple[int, ...] = (64, 64)  # 46 -> 64 -> 64 -> 16
     value_hidden_layer_sizes: tuple[int, ...] = (128,)  # 46 -> 128 -> 1
     deterministic_eval: bool = True
@@ -134,6 +142,10 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
             f"batch_size * num_minibatches ({ppo.batch_size} * {ppo.num_minibatches}) must be a "
             f"multiple of num_envs ({ppo.num_envs})"
         )
+    if ppo.obs_std_floor < 0:
+        raise ConfigError(f"obs_std_floor must be 0 or more, got {ppo.obs_std_floor}")
+    if ppo.obs_clip is not None and ppo.obs_clip <= 0:
+        raise ConfigError(f"obs_clip must be positive (or none), got {ppo.obs_clip}")
     if ppo.devices is not None and ppo.devices <= 0:
         raise ConfigError(f"devices must be positive, got {ppo.devices}")
     if device_count is not None:
@@ -262,14 +274,29 @@ def network_factory(ppo: PPOConfig):
         activation=linen.relu,
         distribution_type="tanh_normal",
     )
-    if ppo.eval_action_rule == "tanh_mean":
-        return make
 
-    def make_squashed_mean(observation_size, action_size, **kwargs):
+    def make_networks(observation_size, action_size, **kwargs):
+        if ppo.normalize_observations and "preprocess_observations_fn" in kwargs:
+            kwargs["preprocess_observations_fn"] = functools.partial(
+                normalize_observations, std_floor=ppo.obs_std_floor, clip=ppo.obs_clip)
         nets = make(observation_size, action_size, **kwargs)
-        return nets.replace(parametric_action_distribution=_squashed_mean_distribution(action_size))
+        if ppo.eval_action_rule != "tanh_mean":
+            nets = nets.replace(
+                parametric_action_distribution=_squashed_mean_distribution(action_size))
+        return nets
 
-    return make_squashed_mean
+    return make_networks
+
+
+def normalize_observations(obs, normaliser, std_floor: float = 0.0, clip: float | None = None):
+    """(..., 46) observations -> (obs - mean) / max(std, std_floor), clipped to +-clip: Brax's
+    running-statistics normalisation with a least std. The policy file stores max(std, std_floor)
+    as its std and the clip in its metadata, so that replay sees the same inputs."""
+    import jax.numpy as jnp
+    from brax.training.acme import running_statistics
+
+    floored = normaliser.replace(std=jnp.maximum(normaliser.std, std_floor))
+    return running_statistics.normalize(obs, floored, max_abs_value=clip)
 
 
 def _squashed_mean_distribution(action_size: int):
@@ -630,7 +657,9 @@ def train(
             from mjx_grasp import policy_file
 
             policy_file.export_params(run_dir / "policy.npz", params, task_cfg,
-                                      training={"env_steps": total, "processes": jax.process_count()})
+                                      training={"env_steps": total, "processes": jax.process_count()},
+                                      action_rule=ppo.eval_action_rule,
+                                      obs_std_floor=ppo.obs_std_floor, obs_clip=ppo.obs_clip)
         else:
             ppo_checkpoint.save(ckpt_dir, total, params, net_config)
             state["last_ckpt"] = ckpt_dir / f"{total:012d}"

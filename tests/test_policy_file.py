@@ -38,7 +38,9 @@ def test_numpy_policy_equals_brax_deterministic_inference(tmp_path):
     from brax.training.agents.ppo import networks as ppo_networks
 
     nets, params = _random_brax_params(1)
-    path = policy_file.export_params(tmp_path / "p.npz", params, default_config())
+    ppo = training.PPOConfig()
+    path = policy_file.export_params(tmp_path / "p.npz", params, default_config(),
+                                     obs_std_floor=ppo.obs_std_floor, obs_clip=ppo.obs_clip)
     policy = NumpyPolicy.load(path)
     brax_policy = ppo_networks.make_inference_fn(nets)(params, deterministic=True)
     obs = np.random.default_rng(2).normal(0, 2, (64, task.OBSERVATION_SIZE)).astype(np.float32)
@@ -47,6 +49,48 @@ def test_numpy_policy_equals_brax_deterministic_inference(tmp_path):
     # One observation at a time works too, and never leaves [-1, 1].
     np.testing.assert_allclose(policy(obs[3]), np.asarray(expected)[3], atol=1e-5)
     assert np.all(np.abs(policy(obs * 100)) <= 1)
+
+
+def test_normalisation_has_a_least_std_and_a_clip():
+    """The networks see (obs - mean) / max(std, 0.01), clipped to +-10. What has never varied (at
+    the fixed start the resting cube's position: std 1e-6) is not blown up when it first does:
+    a 5 cm move reads 5, not 50,000; a 20 cm one reads 10 (the clip)."""
+    from brax.training.acme import running_statistics, specs
+
+    ppo = training.PPOConfig()
+    assert (ppo.obs_std_floor, ppo.obs_clip) == (0.01, 10.0)
+    norm = running_statistics.init_state(specs.Array((3,), np.float32))
+    norm = norm.replace(mean=np.array([0.5, 0.5, 0.0], np.float32),
+                        std=np.array([1e-6, 1e-6, 0.1], np.float32))
+    obs = np.array([[0.55, 0.7, -0.3]], np.float32)
+    out = training.normalize_observations(obs, norm, ppo.obs_std_floor, ppo.obs_clip)
+    np.testing.assert_allclose(out, [[5.0, 10.0, -3.0]], rtol=1e-5)
+    # Brax's own normalisation (floor 0, no clip) as it was
+    np.testing.assert_allclose(training.normalize_observations(obs, norm), [[5e4, 2e5, -3.0]],
+                               rtol=1e-3)
+
+
+def test_policy_file_normalises_as_training_did(tmp_path):
+    """With stds below the floor and observations beyond the clip, the exported file (its std
+    floored, the clip in its metadata) still acts as Brax's inference through the run's networks."""
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    ppo = training.PPOConfig()
+    nets, params = _random_brax_params(6)
+    tiny = np.asarray(params[0].std).copy()
+    tiny[task.observation_slices()["object_pos"]] = 1e-6
+    params = (params[0].replace(std=tiny), *params[1:])
+    path = policy_file.export_params(tmp_path / "p.npz", params, default_config(),
+                                     obs_std_floor=ppo.obs_std_floor, obs_clip=ppo.obs_clip)
+    policy = NumpyPolicy.load(path)
+    assert policy.obs_std.min() >= 0.01 and policy.obs_clip == 10.0
+    obs = np.random.default_rng(7).normal(0, 5, (64, task.OBSERVATION_SIZE)).astype(np.float32)
+    expected, _ = ppo_networks.make_inference_fn(nets)(params, deterministic=True)(
+        obs, jax.random.PRNGKey(0))
+    np.testing.assert_allclose(policy(obs), np.asarray(expected), atol=1e-5)
+    # A file written without them (older files, or obs_std_floor 0) normalises as before.
+    plain = NumpyPolicy.load(policy_file.export_params(tmp_path / "q.npz", params, default_config()))
+    assert plain.obs_clip is None and plain.obs_std.min() == np.float32(1e-6)
 
 
 def test_policy_file_records_what_replay_needs(tmp_path):
@@ -120,7 +164,10 @@ def test_squashed_mean_rule_is_the_mean_of_the_sampled_action(tmp_path):
     from brax.training.agents.ppo import networks as ppo_networks
 
     nets, params = _random_brax_params(3)
-    policy = NumpyPolicy.load(policy_file.export_params(tmp_path / "p.npz", params, default_config()))
+    ppo = training.PPOConfig()
+    policy = NumpyPolicy.load(policy_file.export_params(
+        tmp_path / "p.npz", params, default_config(), obs_std_floor=ppo.obs_std_floor,
+        obs_clip=ppo.obs_clip))
     assert policy.action_rule == "tanh_mean"  # what a file says nothing about
     squashed = policy.with_action_rule("squashed_mean")
     obs = np.random.default_rng(4).normal(0, 2, (3, task.OBSERVATION_SIZE)).astype(np.float32)

@@ -323,7 +323,8 @@ def test_squashed_mean_evaluation_acts_as_the_exported_file_does(tmp_path):
     obs = np.random.default_rng(8).normal(0, 2, (16, task.OBSERVATION_SIZE)).astype(np.float32)
     evaluated, _ = ppo_networks.make_inference_fn(nets)(params, deterministic=True)(obs, k1)
     path = policy_file.export_params(tmp_path / "p.npz", params, default_config(),
-                                     action_rule=ppo.eval_action_rule)
+                                     action_rule=ppo.eval_action_rule,
+                                     obs_std_floor=ppo.obs_std_floor, obs_clip=ppo.obs_clip)
     policy = NumpyPolicy.load(path)
     assert policy.action_rule == "squashed_mean"
     np.testing.assert_allclose(policy(obs), np.asarray(evaluated), atol=1e-5)
