@@ -107,6 +107,16 @@ has nominal && launch nominal --task.reward.dist_scale 2.5 --task.reward.lift 2 
 # the unroll length of the CPU preset whose run reached the lifting phase (README, Status)
 has nominal_u10 && launch nominal_u10 --task.reward.dist_scale 2.5 --task.reward.lift 2 \
   --unroll_length 10 "${scratch[@]}"
+# nominal_8x10: only when named in RUNS; nominal with the CPU preset's iteration shape per env:
+# 8 unrolls of 10 steps of every env an iteration (batch 512 x 64 minibatches, 327,680 env steps,
+# 512 updates). On CPU (eleventh session, one seed each) the preset (32 envs) entered the lifting
+# phase from 0.36M on and its distance reward rose steadily; the same shape on 256 envs rose
+# steadily too, where one 5-step unroll an iteration (as `nominal`) swung up and down. Those two
+# ran in lockstep; this one is staggered as the other runs from scratch. The preset run, fine-tuned
+# at 2.02M with the lift ramp turned on, then succeeded at 18 of 20 evaluations (from +51,200
+# steps). Not yet tried on a GPU.
+has nominal_8x10 && launch nominal_8x10 --task.reward.dist_scale 2.5 --task.reward.lift 2 \
+  --unroll_length 10 --batch_size 512 --num_minibatches 64 "${scratch[@]}" "${fixed_start[@]}"
 if has nominal_ft || has randomized_ft; then : "${INIT:?INIT=CHECKPOINT or policy file for the fine-tunes}"; fi
 # --obs_std_floor 0: the file's normaliser as it is (the imitation file's smallest std is 0.0065)
 finetune=(--init-from "${INIT:-}" --obs_std_floor 0 --learning_rate 1e-4
