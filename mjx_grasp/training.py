@@ -245,6 +245,10 @@ def policy_file_params(path: str | Path, ppo: "PPOConfig"):
     return state, {"params": layers}
 
 
+#: What a run's config.json without these fields trained with (Brax's own normalisation).
+PRE_FLOOR_NORMALISATION = {"obs_std_floor": 0.0, "obs_clip": None}
+
+
 def load_run_config(run_dir: str | Path) -> tuple[RunConfig, dict[str, Any]]:
     """The RunConfig a run directory was made with, and the rest of its config.json."""
     path = Path(run_dir) / "config.json"
@@ -252,8 +256,9 @@ def load_run_config(run_dir: str | Path) -> tuple[RunConfig, dict[str, Any]]:
         raise ConfigError(f"{run_dir} is not a run directory (no config.json)")
     try:
         saved = json.loads(path.read_text())
-        config = RunConfig(task=from_dict(TaskConfig, saved["task"]),
-                           ppo=from_dict(PPOConfig, saved["ppo"]))
+        # Runs saved before the normaliser had a floor and a clip trained without them.
+        ppo = {**PRE_FLOOR_NORMALISATION, **saved["ppo"]}
+        config = RunConfig(task=from_dict(TaskConfig, saved["task"]), ppo=from_dict(PPOConfig, ppo))
     except (ValueError, KeyError, TypeError) as err:
         raise ConfigError(f"{path} cannot be read: {err}") from None
     return config, saved

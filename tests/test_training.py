@@ -85,6 +85,23 @@ def test_a_resumed_run_keeps_its_evaluation_spacing():
     assert training.evals_left(ppo, 99_000_000) == 1  # one at the end, however little is left
 
 
+def test_a_run_saved_before_the_normaliser_floor_resumes_without_it(tmp_path):
+    """A config.json without obs_std_floor / obs_clip (older runs) is read as what it trained with:
+    Brax's normalisation, no floor, no clip; a new run's config keeps its own."""
+    saved = {"task": default_config().to_dict(),
+             "ppo": dataclasses.asdict(training.PPOConfig(num_envs=8))}
+    (tmp_path / "new").mkdir()
+    (tmp_path / "new" / "config.json").write_text(json.dumps(saved))
+    config, _ = training.load_run_config(tmp_path / "new")
+    assert (config.ppo.obs_std_floor, config.ppo.obs_clip) == (0.01, 10.0)
+    for key in ("obs_std_floor", "obs_clip"):
+        del saved["ppo"][key]
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "config.json").write_text(json.dumps(saved))
+    config, _ = training.load_run_config(tmp_path / "old")
+    assert (config.ppo.obs_std_floor, config.ppo.obs_clip, config.ppo.num_envs) == (0.0, None, 8)
+
+
 def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path, monkeypatch):
     run_dir, _ = tiny_run
     start_params, start_ckpt = training.load_params(run_dir)
@@ -250,6 +267,8 @@ def _cli(*args, cwd=ROOT):
     (["--init_policy_std", "0.3"], "need --init-from FILE.npz"),
     (["--init_normaliser_count", "5"], "need --init-from FILE.npz"),
     (["--init_normaliser_count", "0"], "init_normaliser_count must be in [1, 2**63)"),
+    (["--obs_std_floor", "-0.1"], "obs_std_floor must be 0 or more"),
+    (["--obs_clip", "0"], "obs_clip must be positive"),
     (["--init-from", "missing.npz"], "policy file not found"),
     (["--init-from", str(ROOT / "policies" / "panda_lift_imitation.npz"),
       "--policy_hidden_layer_sizes", "32,32"], "is not the run's"),
