@@ -70,6 +70,8 @@ scratch=(--stagger_episodes true)
 # At the paper's fixed start every deterministic evaluation episode is the same one: 128 envs
 # tell as much as 1024 (success is 0% or 100%) and take less of the card.
 fixed_start=(--num_eval_envs 128)
+# The changed reward (README, Status): r_dist = 1 - tanh(2.5 d) and the lift ramp
+changed_reward=(--task.reward.dist_scale 2.5 --task.reward.lift 2)
 randomized=(--num_resets_per_eval 1 --task.object_xy_range 0.1,0.1 --task.joint_noise 0.02
             --task.objects cube,small_cube,cylinder,screwdriver)
 mkdir -p runs/dev
@@ -101,11 +103,11 @@ pack() {  # one archive a run into $OUT (what comes back is at most 8 files): fi
 pids=()
 has() { [[ " $runs " == *" $1 "* ]]; }
 has paper && launch paper --task.reward.dist_scale 1 "${scratch[@]}" "${fixed_start[@]}"
-has nominal && launch nominal --task.reward.dist_scale 2.5 --task.reward.lift 2 "${scratch[@]}" \
+has nominal && launch nominal "${changed_reward[@]}" "${scratch[@]}" \
   "${fixed_start[@]}"
 # nominal_u10: only when named in RUNS; nominal with 10-step unrolls (40,960 env steps an iteration),
 # the unroll length of the CPU preset whose run reached the lifting phase (README, Status)
-has nominal_u10 && launch nominal_u10 --task.reward.dist_scale 2.5 --task.reward.lift 2 \
+has nominal_u10 && launch nominal_u10 "${changed_reward[@]}" \
   --unroll_length 10 "${scratch[@]}"
 # nominal_8x10: only when named in RUNS; nominal with the CPU preset's iteration shape per env:
 # 8 unrolls of 10 steps of every env an iteration (batch 512 x 64 minibatches, 327,680 env steps,
@@ -115,7 +117,7 @@ has nominal_u10 && launch nominal_u10 --task.reward.dist_scale 2.5 --task.reward
 # ran in lockstep; this one is staggered as the other runs from scratch. The preset run, fine-tuned
 # at 2.02M with the lift ramp turned on, then succeeded at 18 of 20 evaluations (from +51,200
 # steps). Not yet tried on a GPU.
-has nominal_8x10 && launch nominal_8x10 --task.reward.dist_scale 2.5 --task.reward.lift 2 \
+has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" \
   --unroll_length 10 --batch_size 512 --num_minibatches 64 "${scratch[@]}" "${fixed_start[@]}"
 if has nominal_ft || has randomized_ft; then : "${INIT:?INIT=CHECKPOINT or policy file for the fine-tunes}"; fi
 # --obs_std_floor 0: the file's normaliser as it is (the imitation file's smallest std is 0.0065)
@@ -125,10 +127,10 @@ finetune=(--init-from "${INIT:-}" --obs_std_floor 0 --learning_rate 1e-4
 # a policy file: its std widened, its normaliser kept (see the header)
 [[ "${INIT:-}" == *.npz ]] && finetune+=(--init_policy_std "${INIT_STD:-0.3}"
                                          --init_normaliser_count "${INIT_COUNT:-1000000000000}")
-has nominal_ft && launch nominal_ft --task.reward.dist_scale 2.5 --task.reward.lift 2 "${finetune[@]}"
-has randomized_ft && launch randomized_ft --task.reward.dist_scale 2.5 --task.reward.lift 2 \
+has nominal_ft && launch nominal_ft "${changed_reward[@]}" "${finetune[@]}"
+has randomized_ft && launch randomized_ft "${changed_reward[@]}" \
   "${randomized[@]}" "${finetune[@]}"
-has randomized && launch randomized --task.reward.dist_scale 2.5 --task.reward.lift 2 "${randomized[@]}" \
+has randomized && launch randomized "${changed_reward[@]}" "${randomized[@]}" \
   "${scratch[@]}"
 # Every minute a fresh archive of each run, so that a call cut short (device time running out, the
 # machine taken back) still brings back what it had.

@@ -283,7 +283,7 @@ def network_factory(ppo: PPOConfig):
     def make_networks(observation_size, action_size, **kwargs):
         if ppo.normalize_observations and "preprocess_observations_fn" in kwargs:
             kwargs["preprocess_observations_fn"] = functools.partial(
-                normalize_observations, std_floor=ppo.obs_std_floor, clip=ppo.obs_clip)
+                normalize_with_floor, std_floor=ppo.obs_std_floor, clip=ppo.obs_clip)
         nets = make(observation_size, action_size, **kwargs)
         if ppo.eval_action_rule != "tanh_mean":
             nets = nets.replace(
@@ -293,7 +293,7 @@ def network_factory(ppo: PPOConfig):
     return make_networks
 
 
-def normalize_observations(obs, normaliser, std_floor: float = 0.0, clip: float | None = None):
+def normalize_with_floor(obs, normaliser, std_floor: float = 0.0, clip: float | None = None):
     """(..., 46) observations -> (obs - mean) / max(std, std_floor), clipped to +-clip: Brax's
     running-statistics normalisation with a least std. The policy file stores max(std, std_floor)
     as its std and the clip in its metadata, so that replay sees the same inputs."""

@@ -63,10 +63,10 @@ def test_normalisation_has_a_least_std_and_a_clip():
     norm = norm.replace(mean=np.array([0.5, 0.5, 0.0], np.float32),
                         std=np.array([1e-6, 1e-6, 0.1], np.float32))
     obs = np.array([[0.55, 0.7, -0.3]], np.float32)
-    out = training.normalize_observations(obs, norm, ppo.obs_std_floor, ppo.obs_clip)
+    out = training.normalize_with_floor(obs, norm, ppo.obs_std_floor, ppo.obs_clip)
     np.testing.assert_allclose(out, [[5.0, 10.0, -3.0]], rtol=1e-5)
     # Brax's own normalisation (floor 0, no clip) as it was
-    np.testing.assert_allclose(training.normalize_observations(obs, norm), [[5e4, 2e5, -3.0]],
+    np.testing.assert_allclose(training.normalize_with_floor(obs, norm), [[5e4, 2e5, -3.0]],
                                rtol=1e-3)
 
 
