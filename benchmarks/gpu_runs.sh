@@ -108,7 +108,12 @@ has nominal && launch nominal "${changed_reward[@]}" "${scratch[@]}" \
 # nominal_u10: only when named in RUNS; nominal with 10-step unrolls (40,960 env steps an iteration),
 # the unroll length of the CPU preset whose run reached the lifting phase (README, Status)
 has nominal_u10 && launch nominal_u10 "${changed_reward[@]}" \
-  --unroll_length 10 "${scratch[@]}"
+  --unroll_length 10 "${scratch[@]}" "${fixed_start[@]}"
+# noramp_u10: only when named in RUNS; nominal_u10 without the lift ramp (r_dist's scale 2.5 only):
+# the reward of the CPU preset run's first stage, which learnt to grasp (README, Status); its
+# second stage, the ramp turned on, then reached 100% (twelfth session: a GPU analogue of both)
+has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 \
+  --unroll_length 10 "${scratch[@]}" "${fixed_start[@]}"
 # nominal_8x10: only when named in RUNS; nominal with the CPU preset's iteration shape per env:
 # 8 unrolls of 10 steps of every env an iteration (batch 512 x 64 minibatches, 327,680 env steps,
 # 512 updates). On CPU (eleventh session, one seed each) the preset (32 envs) entered the lifting
