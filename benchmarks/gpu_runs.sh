@@ -124,6 +124,11 @@ has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 \
 # steps). Not yet tried on a GPU.
 has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" \
   --unroll_length 10 --batch_size 512 --num_minibatches 64 "${scratch[@]}" "${fixed_start[@]}"
+# ramp_ft: only when named in RUNS; the CPU preset run's second stage on the GPU: the nominal reward
+# (ramp on) from INIT (e.g. INIT=runs/dev/noramp_u10/checkpoints/STEP on a machine still warm), with
+# noramp_u10's settings otherwise
+has ramp_ft && launch ramp_ft "${changed_reward[@]}" --init-from "${INIT:?INIT=CHECKPOINT for ramp_ft}" \
+  --unroll_length 10 "${scratch[@]}" "${fixed_start[@]}"
 if has nominal_ft || has randomized_ft; then : "${INIT:?INIT=CHECKPOINT or policy file for the fine-tunes}"; fi
 # --obs_std_floor 0: the file's normaliser as it is (the imitation file's smallest std is 0.0065)
 finetune=(--init-from "${INIT:-}" --obs_std_floor 0 --learning_rate 1e-4
