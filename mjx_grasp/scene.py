@@ -190,6 +190,8 @@ def build_spec(
     names in `objects`: each becomes "object0", "object1", ... (one per episode is put on the table,
     the others parked; see task.TaskRules.initial_qpos).
     """
+    if objects and object_xml is not None:  # one would be silently dropped
+        raise SceneError("an object XML and a list of objects cannot be combined: give one of them")
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
     spec.memory = 4 << 20
     spec.nuserdata = NUSERDATA

@@ -261,6 +261,7 @@ def _cli(*args, cwd=ROOT):
     (["--num_envs", "many"], "num_envs: expected int"),
     (["--task.object", "banana"], "unknown object 'banana'"),
     (["--task.objects", "cube,banana"], "unknown object 'banana'"),
+    (["--task.objects", "cube,cylinder", "--task.object_xml", "mine.xml"], "cannot be combined"),
     (["--task.reward.nope", "1"], "unrecognized arguments"),
     (["--eval_action_rule", "median"], "eval_action_rule must be tanh_mean or squashed_mean"),
     (["--learning_rate_schedule", "cosine"], "learning_rate_schedule must be none or adaptive_kl"),
