@@ -110,8 +110,10 @@ has nominal && launch nominal "${changed_reward[@]}" "${scratch[@]}" \
 has nominal_u10 && launch nominal_u10 "${changed_reward[@]}" \
   --unroll_length 10 "${scratch[@]}" "${fixed_start[@]}"
 # noramp_u10: only when named in RUNS; nominal_u10 without the lift ramp (r_dist's scale 2.5 only):
-# the reward of the CPU preset run's first stage, which learnt to grasp (README, Status); its
-# second stage, the ramp turned on, then reached 100% (twelfth session: a GPU analogue of both)
+# the reward of the eleventh session's CPU preset run's first stage, which learnt to grasp; its
+# second stage, the ramp turned on (ramp_ft below), then reached 100% (README, Status). Since, on
+# CPU the preset with the ramp from the start reached 100% in one stage (2.87M steps, twelfth
+# session), as nominal_u10 and nominal_8x10 have it
 has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 \
   --unroll_length 10 "${scratch[@]}" "${fixed_start[@]}"
 # nominal_8x10: only when named in RUNS; nominal with the CPU preset's iteration shape per env:
