@@ -70,6 +70,8 @@ scratch=(--stagger_episodes true)
 # At the paper's fixed start every deterministic evaluation episode is the same one: 128 envs
 # tell as much as 1024 (success is 0% or 100%) and take less of the card.
 fixed_start=(--num_eval_envs 128)
+# 10-step unrolls, staggered, at the fixed start: the runs below that follow the CPU preset
+preset_like=(--unroll_length 10 "${scratch[@]}" "${fixed_start[@]}")
 # The changed reward (README, Status): r_dist = 1 - tanh(2.5 d) and the lift ramp
 changed_reward=(--task.reward.dist_scale 2.5 --task.reward.lift 2)
 randomized=(--num_resets_per_eval 1 --task.object_xy_range 0.1,0.1 --task.joint_noise 0.02
@@ -107,15 +109,13 @@ has nominal && launch nominal "${changed_reward[@]}" "${scratch[@]}" \
   "${fixed_start[@]}"
 # nominal_u10: only when named in RUNS; nominal with 10-step unrolls (40,960 env steps an iteration),
 # the unroll length of the CPU preset whose run reached the lifting phase (README, Status)
-has nominal_u10 && launch nominal_u10 "${changed_reward[@]}" \
-  --unroll_length 10 "${scratch[@]}" "${fixed_start[@]}"
+has nominal_u10 && launch nominal_u10 "${changed_reward[@]}" "${preset_like[@]}"
 # noramp_u10: only when named in RUNS; nominal_u10 without the lift ramp (r_dist's scale 2.5 only):
 # the reward of the eleventh session's CPU preset run's first stage, which learnt to grasp; its
-# second stage, the ramp turned on (ramp_ft below), then reached 100% (README, Status). Since, on
-# CPU the preset with the ramp from the start reached 100% in one stage (2.87M steps, twelfth
-# session), as nominal_u10 and nominal_8x10 have it
-has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 \
-  --unroll_length 10 "${scratch[@]}" "${fixed_start[@]}"
+# second stage, the ramp turned on (ramp_ft below), then reached 100% (README, Status). In the
+# twelfth session the preset reached 100% in one stage too (2.87M steps), with the ramp on from
+# the start as nominal_u10 and nominal_8x10 have it
+has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 "${preset_like[@]}"
 # nominal_8x10: only when named in RUNS; nominal with the CPU preset's iteration shape per env:
 # 8 unrolls of 10 steps of every env an iteration (batch 512 x 64 minibatches, 327,680 env steps,
 # 512 updates). On CPU (eleventh session, one seed each) the preset (32 envs) entered the lifting
@@ -125,12 +125,12 @@ has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 \
 # at 2.02M with the lift ramp turned on, then succeeded at 18 of 20 evaluations (from +51,200
 # steps). Not yet tried on a GPU.
 has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" \
-  --unroll_length 10 --batch_size 512 --num_minibatches 64 "${scratch[@]}" "${fixed_start[@]}"
+  --batch_size 512 --num_minibatches 64 "${preset_like[@]}"
 # ramp_ft: only when named in RUNS; the CPU preset run's second stage on the GPU: the nominal reward
 # (ramp on) from INIT (e.g. INIT=runs/dev/noramp_u10/checkpoints/STEP on a machine still warm), with
 # noramp_u10's settings otherwise
 has ramp_ft && launch ramp_ft "${changed_reward[@]}" --init-from "${INIT:?INIT=CHECKPOINT for ramp_ft}" \
-  --unroll_length 10 "${scratch[@]}" "${fixed_start[@]}"
+  "${preset_like[@]}"
 if has nominal_ft || has randomized_ft; then : "${INIT:?INIT=CHECKPOINT or policy file for the fine-tunes}"; fi
 # --obs_std_floor 0: the file's normaliser as it is (the imitation file's smallest std is 0.0065)
 finetune=(--init-from "${INIT:-}" --obs_std_floor 0 --learning_rate 1e-4
