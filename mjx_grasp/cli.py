@@ -192,6 +192,8 @@ def train_main(argv: Sequence[str] | None = None) -> int:
             saved, _ = training.load_run_config(args.resume)
             if "num_timesteps" in ppo_over:
                 config = training.run_config_from_overrides(saved, ppo_over, {})
+                config = dataclasses.replace(config, ppo=training.with_budget(
+                    saved.ppo, config.ppo.num_timesteps))
                 _write_budget(args.resume, config)
             run_dir = Path(args.resume)
             config, start, restore = training.prepare_run(run_dir, resume=True)
@@ -269,6 +271,7 @@ def _write_budget(run_dir: str, config) -> None:
     path = Path(run_dir) / "config.json"
     saved = json.loads(path.read_text())
     saved["ppo"]["num_timesteps"] = config.ppo.num_timesteps
+    saved["ppo"]["num_evals"] = config.ppo.num_evals
     path.write_text(json.dumps(saved, indent=2, sort_keys=True))
 
 

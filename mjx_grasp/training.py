@@ -488,6 +488,14 @@ def evals_left(ppo: PPOConfig, start_step: int) -> int:
     return max(1, round(ppo.num_evals * remaining / ppo.num_timesteps))
 
 
+def with_budget(ppo: PPOConfig, num_timesteps: int) -> PPOConfig:
+    """ppo with a new step budget (a resume's --num_timesteps) and as many more (or fewer)
+    evaluations, so that they stay as far apart as planned and the resumed run's epoch is the
+    one JAX compiled (and cached) before."""
+    num_evals = max(1, round(ppo.num_evals * num_timesteps / ppo.num_timesteps))
+    return dataclasses.replace(ppo, num_timesteps=num_timesteps, num_evals=num_evals)
+
+
 # ---- training ------------------------------------------------------------------------------------
 
 def enable_compile_cache() -> str | None:

@@ -66,7 +66,9 @@ def test_training_runs_and_writes_its_outputs(tiny_run):
 def test_resume_continues_the_step_count(tiny_run):
     run_dir, first = tiny_run
     config = json.loads((run_dir / "config.json").read_text())
-    config["ppo"]["num_timesteps"] = 240
+    # what `train.py --resume RUN_DIR --num_timesteps 240` writes
+    saved, _ = training.load_run_config(run_dir)
+    config["ppo"] = dataclasses.asdict(training.with_budget(saved.ppo, 240))
     (run_dir / "config.json").write_text(json.dumps(config))
     result = training.train(run_dir, resume=True, show_progress=False)
     assert result.final_step >= 240
@@ -83,6 +85,18 @@ def test_a_resumed_run_keeps_its_evaluation_spacing():
     # five epochs of 98 iterations x 40,960 env steps done: 79.9M steps left, 20 evaluations
     assert training.evals_left(ppo, 5 * 98 * 40_960) == 20
     assert training.evals_left(ppo, 99_000_000) == 1  # one at the end, however little is left
+
+
+def test_a_raised_budget_keeps_the_evaluation_spacing():
+    """--resume with a larger --num_timesteps adds evaluations in proportion: a 3M-step run with
+    30 (one every 100,000 steps) raised to 4,096,000 at 2,867,200 has 41, so 12 are left for its
+    1,228,800 steps, again one about every 100,000. Keeping 30 would leave 9 (one every 136,533)."""
+    ppo = training.PPOConfig(num_timesteps=3_000_000, num_evals=30)
+    raised = training.with_budget(ppo, 4_096_000)
+    assert (raised.num_timesteps, raised.num_evals) == (4_096_000, 41)
+    assert training.evals_left(raised, 2_867_200) == 12
+    assert training.evals_left(dataclasses.replace(ppo, num_timesteps=4_096_000), 2_867_200) == 9
+    assert training.with_budget(ppo, 50_000).num_evals == 1  # at least one
 
 
 def test_a_run_saved_before_the_normaliser_floor_resumes_without_it(tmp_path):
