@@ -189,12 +189,10 @@ def train_main(argv: Sequence[str] | None = None) -> int:
             if set(ppo_over) - {"num_timesteps"} or task_over:
                 fail(prog, "--resume continues a run with its saved config; only "
                            "--num_timesteps may be given")
-            saved, _ = training.load_run_config(args.resume)
+            saved, meta = training.load_run_config(args.resume)
             if "num_timesteps" in ppo_over:
-                config = training.run_config_from_overrides(saved, ppo_over, {})
-                config = dataclasses.replace(config, ppo=training.with_budget(
-                    saved.ppo, config.ppo.num_timesteps))
-                _write_budget(args.resume, config)
+                budget = training.run_config_from_overrides(saved, ppo_over, {}).ppo.num_timesteps
+                _write_ppo(args.resume, meta, training.with_budget(saved.ppo, budget))
             run_dir = Path(args.resume)
             config, start, restore = training.prepare_run(run_dir, resume=True)
         else:
@@ -267,12 +265,10 @@ def start_distributed(prog: str, coordinator: str, num_processes, process_id) ->
         fail(prog, f"jax.distributed could not start at {coordinator}: {str(err).splitlines()[0]}")
 
 
-def _write_budget(run_dir: str, config) -> None:
-    path = Path(run_dir) / "config.json"
-    saved = json.loads(path.read_text())
-    saved["ppo"]["num_timesteps"] = config.ppo.num_timesteps
-    saved["ppo"]["num_evals"] = config.ppo.num_evals
-    path.write_text(json.dumps(saved, indent=2, sort_keys=True))
+def _write_ppo(run_dir: str, meta: dict, ppo) -> None:
+    """The run's config.json (`meta`, as read) with its PPO part replaced by `ppo`."""
+    meta = {**meta, "ppo": dataclasses.asdict(ppo)}
+    (Path(run_dir) / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
 
 
 def _default_run_dir() -> str:
