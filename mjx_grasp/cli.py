@@ -189,12 +189,9 @@ def train_main(argv: Sequence[str] | None = None) -> int:
             if set(ppo_over) - {"num_timesteps"} or task_over:
                 fail(prog, "--resume continues a run with its saved config; only "
                            "--num_timesteps may be given")
-            saved, meta = training.load_run_config(args.resume)
-            if "num_timesteps" in ppo_over:
-                budget = training.run_config_from_overrides(saved, ppo_over, {}).ppo.num_timesteps
-                _write_ppo(args.resume, meta, training.with_budget(saved.ppo, budget))
             run_dir = Path(args.resume)
-            config, start, restore = training.prepare_run(run_dir, resume=True)
+            config, start, restore = training.prepare_run(
+                run_dir, resume=True, num_timesteps=ppo_over.get("num_timesteps"))
         else:
             import jax
 
@@ -229,7 +226,8 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     try:
         result = training.train(run_dir, config if not args.resume else None,
                                 resume=bool(args.resume), init_from=args.init_from,
-                                show_progress=not args.no_progress)
+                                show_progress=not args.no_progress,
+                                num_timesteps=ppo_over.get("num_timesteps") if args.resume else None)
     except training.ConfigError as err:
         fail(prog, str(err))
     except KeyboardInterrupt:
@@ -263,12 +261,6 @@ def start_distributed(prog: str, coordinator: str, num_processes, process_id) ->
         multihost_utils.sync_global_devices("mjx_grasp start")
     except Exception as err:  # connection refused, timeout: one line for the user
         fail(prog, f"jax.distributed could not start at {coordinator}: {str(err).splitlines()[0]}")
-
-
-def _write_ppo(run_dir: str, meta: dict, ppo) -> None:
-    """The run's config.json (`meta`, as read) with its PPO part replaced by `ppo`."""
-    meta = {**meta, "ppo": dataclasses.asdict(ppo)}
-    (Path(run_dir) / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
 
 
 def _default_run_dir() -> str:

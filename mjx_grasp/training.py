@@ -530,15 +530,20 @@ def prepare_run(
     config: RunConfig | None = None,
     resume: bool = False,
     init_from: str | Path | None = None,
+    num_timesteps: Any = None,
 ) -> tuple[RunConfig, int, Path | None]:
     """Check everything that can be checked before compiling (settings, devices, objects) and
     before anything is written: returns (config, start step, checkpoint to restore). Raises
-    ConfigError with a one-line message."""
+    ConfigError with a one-line message. num_timesteps (on resume only, as given on the command
+    line): the run's new step budget, with_budget's evaluations."""
     run_dir = Path(run_dir)
     restore = None
     start_step = 0
     if resume:
         config, _ = load_run_config(run_dir)
+        if num_timesteps is not None:
+            budget = run_config_from_overrides(config, {"num_timesteps": num_timesteps}, {})
+            config = dataclasses.replace(config, ppo=with_budget(config.ppo, budget.ppo.num_timesteps))
         restore = latest_checkpoint(run_dir)
         if restore is None:
             raise ConfigError(f"{run_dir} has no checkpoint to resume from")
@@ -579,16 +584,18 @@ def train(
     resume: bool = False,
     init_from: str | Path | None = None,
     show_progress: bool = True,
+    num_timesteps: Any = None,
 ) -> TrainResult:
     """Train (or resume, or fine-tune) PandaLift with Brax PPO, writing everything to run_dir.
 
     resume: continue run_dir from its newest checkpoint with its saved config; the step count
-      carries on. init_from: start a new run from the params of a checkpoint (fine-tuning).
+      carries on. num_timesteps (with resume): a new step budget, saved in its config.json once
+      prepare_run's checks have passed. init_from: start a new run from the params of a checkpoint (fine-tuning).
       Brax restores the observation normaliser and the policy and value params, not the optimiser
       state (brax#655): Adam's moments start from zero again in both cases.
     """
     run_dir = Path(os.path.abspath(run_dir))  # orbax saves to absolute paths only
-    config, start_step, restore = prepare_run(run_dir, config, resume, init_from)
+    config, start_step, restore = prepare_run(run_dir, config, resume, init_from, num_timesteps)
     ppo, task_cfg = config.ppo, config.task
     # With several processes (jax.distributed), the first one writes the run's files; Brax runs the
     # evaluations and callbacks there too.
@@ -627,6 +634,10 @@ def train(
         (run_dir / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     else:
         (run_dir / f"resume-{start_step}.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+        if num_timesteps is not None and lead:  # the new budget is the run's from now on
+            _, saved = load_run_config(run_dir)
+            saved["ppo"] = meta["ppo"]
+            (run_dir / "config.json").write_text(json.dumps(saved, indent=2, sort_keys=True))
 
     env = PandaLift(task_cfg)
     eval_env = PandaLift(task_cfg)

@@ -65,13 +65,11 @@ def test_training_runs_and_writes_its_outputs(tiny_run):
 
 def test_resume_continues_the_step_count(tiny_run):
     run_dir, first = tiny_run
-    config = json.loads((run_dir / "config.json").read_text())
-    # what `train.py --resume RUN_DIR --num_timesteps 240` writes
-    saved, _ = training.load_run_config(run_dir)
-    config["ppo"] = dataclasses.asdict(training.with_budget(saved.ppo, 240))
-    (run_dir / "config.json").write_text(json.dumps(config))
-    result = training.train(run_dir, resume=True, show_progress=False)
+    # as `train.py --resume RUN_DIR --num_timesteps 240` does
+    result = training.train(run_dir, resume=True, show_progress=False, num_timesteps=240)
     assert result.final_step >= 240
+    saved, _ = training.load_run_config(run_dir)  # the new budget is the run's, for a later resume
+    assert (saved.ppo.num_timesteps, saved.ppo.num_evals) == (240, 4)
     later = [r for r in _records(run_dir) if r["kind"] == "eval" and r["step"] > first.final_step]
     assert later and min(r["step"] for r in later) > first.final_step
     steps = sorted(int(p.name) for p in (run_dir / "checkpoints").iterdir())
@@ -314,6 +312,17 @@ def test_resume_without_a_checkpoint_is_refused(tmp_path):
     out = _cli("--resume", str(tmp_path))
     assert out.returncode == 2 and "has no checkpoint to resume from" in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_a_budget_already_spent_is_refused_and_the_run_keeps_its_own(tiny_run, tmp_path):
+    import shutil
+
+    run_dir = shutil.copytree(tiny_run[0], tmp_path / "run")
+    before = (run_dir / "config.json").read_text()
+    out = _cli("--resume", str(run_dir), "--num_timesteps", "100")
+    assert out.returncode == 2 and "raise --num_timesteps to go on" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert (run_dir / "config.json").read_text() == before
 
 
 def test_training_spreads_envs_over_several_devices(tmp_path):
