@@ -543,7 +543,8 @@ def prepare_run(
         config, _ = load_run_config(run_dir)
         if num_timesteps is not None:
             budget = run_config_from_overrides(config, {"num_timesteps": num_timesteps}, {})
-            config = dataclasses.replace(config, ppo=with_budget(config.ppo, budget.ppo.num_timesteps))
+            config = dataclasses.replace(
+                config, ppo=with_budget(config.ppo, budget.ppo.num_timesteps))
         restore = latest_checkpoint(run_dir)
         if restore is None:
             raise ConfigError(f"{run_dir} has no checkpoint to resume from")
@@ -590,7 +591,8 @@ def train(
 
     resume: continue run_dir from its newest checkpoint with its saved config; the step count
       carries on. num_timesteps (with resume): a new step budget, saved in its config.json once
-      prepare_run's checks have passed. init_from: start a new run from the params of a checkpoint (fine-tuning).
+      prepare_run's checks have passed. init_from: start a new run from the params of a
+      checkpoint (fine-tuning).
       Brax restores the observation normaliser and the policy and value params, not the optimiser
       state (brax#655): Adam's moments start from zero again in both cases.
     """
