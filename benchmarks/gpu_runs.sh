@@ -23,10 +23,11 @@
 # The others with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
 # learning rate 1e-3, discount 0.97, entropy cost 2e-2, 8 updates a batch) but for the iteration size
 # (below).
-# RUNS="..." picks runs (default "nominal randomized paper"). A run left in runs/dev/NAME by an
-# earlier call on a machine still warm resumes from its newest checkpoint; with RESUME=DIR
-# (carried along) so does one whose unpacked archive is DIR/NAME (e.g. RESUME=runs/gpu2 with carry
-# [".whl", "runs/gpu2"]), and with RESUME set nothing starts afresh.
+# RUNS="..." picks runs (default "nominal randomized paper"). EXTRA="..." adds train.py flags to every
+# run started afresh (e.g. EXTRA="--discounting 0.99"); a resumed run keeps its saved config.
+# A run left in runs/dev/NAME by an earlier call on a machine still warm resumes from its newest
+# checkpoint; with RESUME=DIR (carried along) so does one whose unpacked archive is DIR/NAME (e.g.
+# RESUME=runs/gpu2 with carry [".whl", "runs/gpu2"]), and with RESUME set nothing starts afresh.
 # Each stops at 95% success of deterministic evaluation episodes or after SECONDS (SIGTERM: it
 # ends after the epoch in flight, its checkpoint and summary written; KILL 90 s later). One
 # archive a run comes back in $OUT.
@@ -90,7 +91,7 @@ launch() {  # name args...
   elif [[ -n "${RESUME:-}" ]]; then
     echo "$name: nothing to resume"; return
   else
-    set -- --run-dir "$dir" "${common[@]}" "$@"
+    set -- --run-dir "$dir" "${common[@]}" "$@" ${EXTRA:-}
   fi
   # SIGTERM: the run ends after the epoch in flight (checkpoint and summary written); KILL 90 s on
   timeout -s TERM -k 90 "$seconds" python3 train.py "$@" >> "$dir.log" 2>&1 &
