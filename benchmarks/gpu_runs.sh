@@ -124,7 +124,9 @@ has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 "${preset_like[
 # steadily too, where one 5-step unroll an iteration (as `nominal`) swung up and down. Those two
 # ran in lockstep; this one is staggered as the other runs from scratch. The preset run, fine-tuned
 # at 2.02M with the lift ramp turned on, then succeeded at 18 of 20 evaluations (from +51,200
-# steps). Not yet tried on a GPU.
+# steps). On an H200 (sixteenth session, with EXTRA="--discounting 0.99") 36.0M steps in one
+# 470-s call, its distance reward rising at nearly every log, 0% success; its last checkpoint is
+# kept, so RESUME=benchmarks/results/2026-12-17-h200 (in the tree, no carry needed) goes on from it.
 has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" \
   --batch_size 512 --num_minibatches 64 "${preset_like[@]}"
 # ramp_ft: only when named in RUNS; the CPU preset run's second stage on the GPU: the nominal reward
