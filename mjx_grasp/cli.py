@@ -211,18 +211,7 @@ def train_main(argv: Sequence[str] | None = None) -> int:
         print("train.py: no GPU found; CPU settings for what you did not set: "
               + ", ".join(f"{k}={v}" for k, v in preset.items()), file=sys.stderr)
     print(f"train.py: run directory {run_dir}", file=sys.stderr)
-    import signal
-
-    def _terminate(signum, frame):
-        # A time limit or a cluster stop: the first SIGTERM ends the run after the epoch in flight
-        # (its checkpoint and summary written); a second one, like Ctrl-C, at once.
-        if training.stop_requested():
-            raise KeyboardInterrupt
-        training.request_stop()
-        print("train.py: stop requested (SIGTERM); ending after the epoch in flight "
-              "(a second SIGTERM ends it now)", file=sys.stderr)
-
-    signal.signal(signal.SIGTERM, _terminate)
+    stop_on_sigterm(run_dir)
     try:
         result = training.train(run_dir, config if not args.resume else None,
                                 resume=bool(args.resume), init_from=args.init_from,
@@ -238,6 +227,50 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     print(json.dumps({k: s[k] for k in ("final_step", "final_success", "wall_s", "compile_s",
                                         "train_steps_per_s")}, default=str))
     return 0
+
+
+def stop_on_sigterm(run_dir) -> None:
+    """A time limit or a cluster stop: the first SIGTERM ends the run after the epoch in flight (its
+    checkpoint and summary written), a second one at once (the epoch in flight is lost, the
+    checkpoints before it are kept).
+
+    A Python signal handler runs only when the main thread is back in the interpreter, and a jitted
+    epoch keeps it in XLA for minutes. So the handler does nothing itself: the C-level handler
+    writes the signal's number to a wakeup socket, and a thread reading it acts at once.
+    """
+    import os
+    import signal
+    import socket
+    import threading
+
+    from mjx_grasp import training
+
+    reader, writer = socket.socketpair()
+    writer.setblocking(False)
+    signal.signal(signal.SIGTERM, lambda signum, frame: None)
+    signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+
+    def watch():
+        while True:
+            for signum in reader.recv(64):
+                if signum != signal.SIGTERM:
+                    continue
+                if not training.stop_requested():
+                    training.request_stop()
+                    print("train.py: stop requested (SIGTERM); ending after the epoch in flight "
+                          "(a second SIGTERM ends it now)", file=sys.stderr, flush=True)
+                else:
+                    saved = training.latest_checkpoint(run_dir)
+                    then = (f"continue with: python train.py --resume {run_dir}" if saved else
+                            "no checkpoint was saved yet")
+                    print(f"train.py: stopped (second SIGTERM); outputs are in {run_dir}; {then}",
+                          file=sys.stderr, flush=True)
+                    sys.stdout.flush()
+                    os._exit(143)
+
+    threading.Thread(target=watch, name="sigterm-watch", daemon=True).start()
+    # kept open for the process's life: the wakeup fd is only the writer's number
+    stop_on_sigterm.sockets = (reader, writer)
 
 
 def start_distributed(prog: str, coordinator: str, num_processes, process_id) -> None:

@@ -229,6 +229,36 @@ def test_a_stop_request_ends_the_run_after_the_epoch_in_flight(tmp_path):
     assert not training.stop_requested()  # the next run starts afresh
 
 
+def test_sigterm_is_acted_on_while_the_main_thread_is_held_outside_python(tmp_path):
+    # train.py's SIGTERM handling. A jitted epoch holds the main thread in XLA for minutes, where no
+    # Python signal handler can run. Here the main thread waits in a read that never returns, with
+    # SIGTERM blocked in it, so that the signal lands in another thread and the Python-level handler
+    # never runs. The first SIGTERM asks for a stop (acted on between epochs), the second ends the
+    # process at once.
+    import signal
+    import time
+
+    code = ("import os, signal, sys; from mjx_grasp import cli; cli.stop_on_sigterm(sys.argv[1]); "
+            "signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM}); "
+            "print('ready', flush=True); r, w = os.pipe(); os.read(r, 1)")
+    child = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT, text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert child.stdout.readline().strip() == "ready"
+        child.send_signal(signal.SIGTERM)
+        time.sleep(1.0)
+        assert child.poll() is None  # the first one only asks
+        child.send_signal(signal.SIGTERM)
+        assert child.wait(timeout=20) == 143
+    finally:
+        child.kill()
+    err = child.stderr.read().splitlines()
+    assert err[0].startswith("train.py: stop requested (SIGTERM); ending after the epoch in flight")
+    # no checkpoint in tmp_path, so no --resume line to follow
+    assert err[1] == (f"train.py: stopped (second SIGTERM); outputs are in {tmp_path}; "
+                      "no checkpoint was saved yet")
+
+
 def test_device_put_replicated_for_brax_on_this_jax():
     tree = {"w": np.arange(6.0).reshape(2, 3), "n": np.int32(3)}
     out = compat.device_put_replicated(tree, jax.local_devices())
