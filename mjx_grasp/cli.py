@@ -251,11 +251,13 @@ def stop_on_sigterm(run_dir) -> None:
     signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
 
     def watch():
+        received = 0
         while True:
             for signum in reader.recv(64):
                 if signum != signal.SIGTERM:
                     continue
-                if not training.stop_requested():
+                received += 1
+                if received == 1:
                     training.request_stop()
                     print("train.py: stop requested (SIGTERM); ending after the epoch in flight "
                           "(a second SIGTERM ends it now)", file=sys.stderr, flush=True)
