@@ -250,7 +250,7 @@ def stop_on_sigterm(run_dir) -> None:
     signal.signal(signal.SIGTERM, lambda signum, frame: None)
     signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
 
-    def watch():
+    def watch(reader, writer):  # holds both: the wakeup fd is only the writer's number
         received = 0
         while True:
             for signum in reader.recv(64):
@@ -270,9 +270,7 @@ def stop_on_sigterm(run_dir) -> None:
                     sys.stdout.flush()
                     os._exit(143)
 
-    threading.Thread(target=watch, name="sigterm-watch", daemon=True).start()
-    # kept open for the process's life: the wakeup fd is only the writer's number
-    stop_on_sigterm.sockets = (reader, writer)
+    threading.Thread(target=watch, args=(reader, writer), name="sigterm-watch", daemon=True).start()
 
 
 def start_distributed(prog: str, coordinator: str, num_processes, process_id) -> None:

@@ -253,7 +253,8 @@ def test_sigterm_is_acted_on_while_the_main_thread_is_held_outside_python(tmp_pa
     finally:
         child.kill()
     err = [line for line in child.stderr.read().splitlines() if line.startswith("train.py:")]
-    assert len(err) == 2 and err[0].startswith("train.py: stop requested (SIGTERM); ending after the epoch in flight")
+    assert len(err) == 2
+    assert err[0].startswith("train.py: stop requested (SIGTERM); ending after the epoch in flight")
     # no checkpoint in tmp_path, so no --resume line to follow
     assert err[1] == (f"train.py: stopped (second SIGTERM); outputs are in {tmp_path}; "
                       "no checkpoint was saved yet")
