@@ -250,6 +250,12 @@ def stop_on_sigterm(run_dir) -> None:
     signal.signal(signal.SIGTERM, lambda signum, frame: None)
     signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
 
+    from tqdm import tqdm
+
+    def say(line):  # above a live progress bar, not onto its line
+        tqdm.write(line, file=sys.stderr)
+        sys.stderr.flush()
+
     def watch(reader, writer):  # holds both: the wakeup fd is only the writer's number
         received = 0
         while True:
@@ -259,14 +265,13 @@ def stop_on_sigterm(run_dir) -> None:
                 received += 1
                 if received == 1:
                     training.request_stop()
-                    print("train.py: stop requested (SIGTERM); ending after the epoch in flight "
-                          "(a second SIGTERM ends it now)", file=sys.stderr, flush=True)
+                    say("train.py: stop requested (SIGTERM); ending after the epoch in flight "
+                        "(a second SIGTERM ends it now)")
                 else:
                     saved = training.latest_checkpoint(run_dir)
                     then = (f"continue with: python train.py --resume {run_dir}" if saved else
                             "no checkpoint was saved yet")
-                    print(f"train.py: stopped (second SIGTERM); outputs are in {run_dir}; {then}",
-                          file=sys.stderr, flush=True)
+                    say(f"train.py: stopped (second SIGTERM); outputs are in {run_dir}; {then}")
                     sys.stdout.flush()
                     os._exit(143)
 
