@@ -28,7 +28,8 @@
 # A run left in runs/dev/NAME by an earlier call on a machine still warm resumes from its newest
 # checkpoint; with RESUME=DIR (carried along) so does one whose unpacked archive is DIR/NAME (e.g.
 # RESUME=runs/gpu2 with carry [".whl", "runs/gpu2"]), and with RESUME set nothing starts afresh.
-# RESUME_FLAGS="--num_timesteps N" gives the resumed runs a new step budget (evaluations as often).
+# RESUME_FLAGS="--num_timesteps N" gives the resumed runs a new step budget (evaluations as often);
+# FRESH="NAME ..." lets the runs named start afresh beside them.
 # Each stops at 95% success of deterministic evaluation episodes or after SECONDS (SIGTERM: it
 # ends after the epoch in flight, its checkpoint and summary written; KILL 90 s later). One
 # archive a run comes back in $OUT.
@@ -90,7 +91,7 @@ launch() {  # name args...
   if [[ -d "$dir/checkpoints" ]]; then
     # with its own saved config; RESUME_FLAGS="--num_timesteps N" raises its step budget
     set -- --resume "$dir" --no-progress ${RESUME_FLAGS:-}
-  elif [[ -n "${RESUME:-}" ]]; then
+  elif [[ -n "${RESUME:-}" && " ${FRESH:-} " != *" $name "* ]]; then
     echo "$name: nothing to resume"; return
   else
     set -- --run-dir "$dir" "${common[@]}" "$@" ${EXTRA:-}
@@ -147,6 +148,14 @@ finetune=(--init-from "${INIT:-}" --obs_std_floor 0 --learning_rate 1e-4
 has nominal_ft && launch nominal_ft "${changed_reward[@]}" "${finetune[@]}"
 has randomized_ft && launch randomized_ft "${changed_reward[@]}" \
   "${randomized[@]}" "${finetune[@]}"
+# randomized_cur: only when named in RUNS; the randomized task from INIT (a checkpoint) with
+# nominal_8x10's settings (discount 0.99 included) and 1024 evaluation envs acting by tanh of the
+# mean: a curriculum's second stage. With INIT=benchmarks/results/2026-12-17-cpu/g99_y10/checkpoint
+# (in the tree) it starts from the CPU run that reached 94% on the cube within x +-2 cm, y +-10 cm.
+has randomized_cur && launch randomized_cur "${changed_reward[@]}" "${randomized[@]}" \
+  --init-from "${INIT:?INIT=CHECKPOINT for randomized_cur}" --discounting 0.99 \
+  --batch_size 512 --num_minibatches 64 --unroll_length 10 "${scratch[@]}" \
+  --eval_action_rule tanh_mean --num_evals 30
 has randomized && launch randomized "${changed_reward[@]}" "${randomized[@]}" \
   "${scratch[@]}"
 # Every minute a fresh archive of each run, so that a call cut short (device time running out, the
