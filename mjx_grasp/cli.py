@@ -220,13 +220,22 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     except training.ConfigError as err:
         fail(prog, str(err))
     except KeyboardInterrupt:
-        print(f"\ntrain.py: interrupted; checkpoints and metrics are in {run_dir}; continue "
-              f"with: python train.py --resume {run_dir}", file=sys.stderr)
+        print(f"\ntrain.py: interrupted; outputs are in {run_dir}; {resume_hint(run_dir)}",
+              file=sys.stderr)
         return 130
     s = result.summary
     print(json.dumps({k: s[k] for k in ("final_step", "final_success", "wall_s", "compile_s",
                                         "train_steps_per_s")}, default=str))
     return 0
+
+
+def resume_hint(run_dir) -> str:
+    """How to go on from a stopped run: --resume only if it saved a checkpoint."""
+    from mjx_grasp import training
+
+    if training.latest_checkpoint(run_dir) is None:
+        return "no checkpoint was saved yet"
+    return f"continue with: python train.py --resume {run_dir}"
 
 
 def stop_on_sigterm(run_dir) -> None:
@@ -268,10 +277,8 @@ def stop_on_sigterm(run_dir) -> None:
                     say("train.py: stop requested (SIGTERM); ending after the epoch in flight "
                         "(a second SIGTERM ends it now)")
                 else:
-                    saved = training.latest_checkpoint(run_dir)
-                    then = (f"continue with: python train.py --resume {run_dir}" if saved else
-                            "no checkpoint was saved yet")
-                    say(f"train.py: stopped (second SIGTERM); outputs are in {run_dir}; {then}")
+                    say(f"train.py: stopped (second SIGTERM); outputs are in {run_dir}; "
+                        f"{resume_hint(run_dir)}")
                     sys.stdout.flush()
                     os._exit(143)
 

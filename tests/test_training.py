@@ -260,6 +260,18 @@ def test_sigterm_is_acted_on_while_the_main_thread_is_held_outside_python(tmp_pa
                       "no checkpoint was saved yet")
 
 
+def test_a_stopped_run_names_resume_only_once_it_has_a_checkpoint(tmp_path):
+    from mjx_grasp import cli
+
+    assert cli.resume_hint(tmp_path) == "no checkpoint was saved yet"
+    step = tmp_path / "checkpoints" / "000000051200"
+    step.mkdir(parents=True)
+    # a step folder without Brax's network config is not (yet) a checkpoint
+    assert cli.resume_hint(tmp_path) == "no checkpoint was saved yet"
+    (step / "ppo_network_config.json").write_text("{}")
+    assert cli.resume_hint(tmp_path) == f"continue with: python train.py --resume {tmp_path}"
+
+
 def test_device_put_replicated_for_brax_on_this_jax():
     tree = {"w": np.arange(6.0).reshape(2, 3), "n": np.int32(3)}
     out = compat.device_put_replicated(tree, jax.local_devices())
