@@ -2,6 +2,7 @@
 
   python benchmarks/env_speed.py --num_envs 4 64        # CPU (the XLA flag is set for you)
   python benchmarks/env_speed.py --num_envs 4096 8192   # GPU
+  python benchmarks/env_speed.py --objects cube,small_cube,cylinder,screwdriver   # 4-object scene
 
 Compile time is measured apart from stepping. Prints one JSON line per env count.
 """
@@ -36,15 +37,21 @@ def measure(env, num_envs: int, steps: int) -> dict:
     return {"num_envs": num_envs, "steps": steps, "compile_s": round(compile_s, 2),
             "policy_steps_per_s": round(num_envs * steps / run_s, 1),
             "physics_steps_per_s": round(num_envs * steps * env.rules.n_substeps / run_s, 1),
-            "device": str(jax.devices()[0].device_kind), "jax": jax.__version__}
+            "device": str(jax.devices()[0].device_kind), "jax": jax.__version__,
+            "objects": list(env.config.objects) or [env.config.object],
+            # contact slots MJX computes every physics step, whether or not they touch
+            "contacts": int(getattr(state.pipeline_state, "_impl", state.pipeline_state)
+                            .contact.dist.shape[-1])}
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num_envs", type=int, nargs="+", default=[4, 64])
     parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--objects", default="", help="comma-separated: one per episode (task.objects)")
     args = parser.parse_args()
-    env = PandaLift()
+    objects = tuple(o for o in args.objects.split(",") if o)
+    env = PandaLift(overrides={"objects": objects} if objects else None)
     for n in args.num_envs:
         print(json.dumps(measure(env, n, args.steps)), flush=True)
 

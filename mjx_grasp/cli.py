@@ -59,6 +59,8 @@ PPO_HELP = {
     "init_normaliser_count": "with --init-from FILE.npz: observations the file's normaliser counts as (10**12: fixed)",
     "stagger_episodes": "start each training env's first episode at a random step (envs out of phase)",
     "target_success": "stop once an evaluation reaches this success rate, e.g. 0.95",
+    "cpu_replay_episodes": "at the end, export policy.npz and replay it this many episodes in "
+                           "CPU MuJoCo (0: off)",
 }
 
 #: Settings for a CPU-only machine when the user gives none: small enough to start at once.
@@ -224,8 +226,11 @@ def train_main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 130
     s = result.summary
-    print(json.dumps({k: s[k] for k in ("final_step", "final_success", "wall_s", "compile_s",
-                                        "train_steps_per_s")}, default=str))
+    line = {k: s[k] for k in ("final_step", "final_success", "wall_s", "compile_s",
+                              "train_steps_per_s")}
+    if "cpu_replay" in s:
+        line["cpu_replay_success"] = s["cpu_replay"]["success_rate"]
+    print(json.dumps(line, default=str))
     return 0
 
 

@@ -99,6 +99,11 @@ class PPOConfig:
     matmul_precision: str = "highest"
     devices: int | None = None  # GPUs to spread envs over; None = all visible
     target_success: float | None = None  # stop once an evaluation reaches this success rate
+    # At the end of a run (not an interrupted one): export its newest checkpoint to policy.npz and
+    # replay that file for this many episodes of the training task in CPU MuJoCo (summary.json's
+    # cpu_replay). The evaluations run in MJX, and a policy that succeeds there can fail in C
+    # MuJoCo: at the fixed start one CPU run's 100% policy went 0/10 (README, Status). 0: off.
+    cpu_replay_episodes: int = 10
     # With --init-from FILE.npz: the std of the policy's Gaussian (pre-tanh) set to this for every
     # action at the start, in place of the file's (train.py imitate writes 0.05). None: the file's.
     init_policy_std: float | None = None
@@ -163,6 +168,8 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
         raise ConfigError(f"init_policy_std must be above 0.01, got {ppo.init_policy_std}")
     if ppo.target_success is not None and not 0 < ppo.target_success <= 1:
         raise ConfigError(f"target_success must be in (0, 1], got {ppo.target_success}")
+    if ppo.cpu_replay_episodes < 0:
+        raise ConfigError(f"cpu_replay_episodes must be 0 or more, got {ppo.cpu_replay_episodes}")
     if task.episode_length <= 0:
         raise ConfigError(f"episode_length must be positive, got {task.episode_length}")
     if ppo.learning_rate_schedule not in LEARNING_RATE_SCHEDULES:
@@ -779,7 +786,27 @@ def train(
     (run_dir / name).write_text(json.dumps(summary, indent=2))
     if interrupted:
         raise KeyboardInterrupt
+    if lead and ppo.cpu_replay_episodes and state["last_ckpt"] is not None:
+        summary["cpu_replay"] = replay_in_cpu_mujoco(run_dir, task_cfg, ppo.cpu_replay_episodes,
+                                                     ppo.seed)
+        (run_dir / name).write_text(json.dumps(summary, indent=2))
     return TrainResult(run_dir, state["last_step"], state["last_ckpt"], summary, params, make_policy)
+
+
+def replay_in_cpu_mujoco(run_dir: Path, task_cfg: TaskConfig, episodes: int, seed: int = 0) -> dict:
+    """Export run_dir's newest checkpoint to run_dir/policy.npz and replay the file for `episodes`
+    episodes of task_cfg (its start-state randomisation included) in CPU MuJoCo."""
+    from mjx_grasp import evaluation, policy_file
+    from mjx_grasp.replay import CpuTwin
+
+    path = policy_file.export_run(run_dir, run_dir / "policy.npz")
+    policy = policy_file.NumpyPolicy.load(path)
+    twin = CpuTwin(task_cfg)
+    trials = [evaluation.run_trial(twin, policy, seed + i) for i in range(episodes)]
+    result = evaluation.summarize(trials)
+    return {"policy_file": str(path), "env_steps": policy.metadata["training"]["env_steps"],
+            "episodes": result["trials"], "successes": result["successes"],
+            "success_rate": result["success_rate"]}
 
 
 def load_params(checkpoint: str | Path):

@@ -63,6 +63,22 @@ def test_training_runs_and_writes_its_outputs(tiny_run):
     assert ckpt is not None and int(ckpt.name) == result.final_step
 
 
+def test_a_finished_run_replays_its_final_policy_in_cpu_mujoco(tiny_run):
+    # The evaluations run in MJX; the run's end also exports policy.npz from its newest checkpoint
+    # and replays that file on the training task in C MuJoCo, where users will run it.
+    run_dir, result = tiny_run
+    replay = result.summary["cpu_replay"]
+    assert replay["env_steps"] == result.final_step
+    assert replay["episodes"] == training.PPOConfig.cpu_replay_episodes == 10
+    assert 0 <= replay["successes"] <= 10
+    assert replay["success_rate"] == replay["successes"] / 10
+    from mjx_grasp.policy_file import NumpyPolicy
+
+    policy = NumpyPolicy.load(run_dir / "policy.npz")
+    assert policy.metadata["training"]["env_steps"] == result.final_step
+    assert policy.metadata["task_config"]["episode_length"] == 20  # the run's task
+
+
 def test_resume_continues_the_step_count(tiny_run):
     run_dir, first = tiny_run
     # as `train.py --resume RUN_DIR --num_timesteps 240` does
@@ -223,6 +239,7 @@ def test_a_stop_request_ends_the_run_after_the_epoch_in_flight(tmp_path):
     summary = json.loads((tmp_path / "stopped" / "summary.json").read_text())
     # the first of two epochs (2 x 40-step updates), short of the 120 steps asked for
     assert summary["interrupted"] and summary["final_step"] == 80
+    assert "cpu_replay" not in summary and not (tmp_path / "stopped" / "policy.npz").exists()
     assert int(training.latest_checkpoint(tmp_path / "stopped").name) == 80
     evals = [r for r in _records(tmp_path / "stopped") if r["kind"] == "eval"]
     assert [r["step"] for r in evals] == [0]  # the stopped epoch's evaluation was skipped
@@ -325,6 +342,7 @@ def _cli(*args, cwd=ROOT):
     (["--init_normaliser_count", "0"], "init_normaliser_count must be in [1, 2**63)"),
     (["--obs_std_floor", "-0.1"], "obs_std_floor must be 0 or more"),
     (["--obs_clip", "0"], "obs_clip must be positive"),
+    (["--cpu_replay_episodes", "-1"], "cpu_replay_episodes must be 0 or more"),
     (["--init-from", "missing.npz"], "policy file not found"),
     (["--init-from", str(ROOT / "policies" / "panda_lift_imitation.npz"),
       "--policy_hidden_layer_sizes", "32,32"], "is not the run's"),
