@@ -128,8 +128,10 @@ has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 "${preset_like[
 # ran in lockstep; this one is staggered as the other runs from scratch. The preset run, fine-tuned
 # at 2.02M with the lift ramp turned on, then succeeded at 18 of 20 evaluations (from +51,200
 # steps). On an H200 (sixteenth session, with EXTRA="--discounting 0.99") 36.0M steps in one
-# 470-s call, its distance reward rising at nearly every log, 0% success; its last checkpoint is
-# kept, so RESUME=benchmarks/results/2026-12-17-h200 (in the tree, no carry needed) goes on from it.
+# 470-s call, its distance reward rising at nearly every log, 0% success. Resumed on an H200 in the
+# nineteenth session beside randomized_cur to 49.15M: grasped 105 of 600 steps of the deterministic
+# episode, still 0%. Its last checkpoint is kept, so RESUME=benchmarks/results/2026-12-17-h200b (in
+# the tree, no carry needed) goes on from it (and randomized_cur from its 9.18M).
 has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" \
   --batch_size 512 --num_minibatches 64 "${preset_like[@]}"
 # ramp_ft: only when named in RUNS; the CPU preset run's second stage on the GPU: the nominal reward
@@ -152,6 +154,8 @@ has randomized_ft && launch randomized_ft "${changed_reward[@]}" \
 # nominal_8x10's settings (discount 0.99 included) and 1024 evaluation envs acting by tanh of the
 # mean: a curriculum's second stage. With INIT=benchmarks/results/2026-12-17-cpu/g99_y10/checkpoint
 # (in the tree) it starts from the CPU run that reached 94% on the cube within x +-2 cm, y +-10 cm.
+# Nineteenth session, H200, beside nominal_8x10: 33.7% at its first evaluation (on this task), then
+# 7-10% at the three after it (to 6.88M steps); its sampled training episodes hardly ever succeeded.
 has randomized_cur && launch randomized_cur "${changed_reward[@]}" "${randomized[@]}" \
   --init-from "${INIT:?INIT=CHECKPOINT for randomized_cur}" --discounting 0.99 \
   --batch_size 512 --num_minibatches 64 --unroll_length 10 "${scratch[@]}" \

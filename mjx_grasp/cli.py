@@ -243,6 +243,9 @@ def resume_hint(run_dir) -> str:
     return f"continue with: python train.py --resume {run_dir}"
 
 
+SAME_SIGTERM_S = 1.0  # seconds within which a repeated SIGTERM is the first one again (below)
+
+
 def stop_on_sigterm(run_dir) -> None:
     """A time limit or a cluster stop: the first SIGTERM ends the run after the epoch in flight (its
     checkpoint and summary written), a second one at once (the epoch in flight is lost, the
@@ -251,11 +254,16 @@ def stop_on_sigterm(run_dir) -> None:
     A Python signal handler runs only when the main thread is back in the interpreter, and a jitted
     epoch keeps it in XLA for minutes. So the handler does nothing itself: the C-level handler
     writes the signal's number to a wakeup socket, and a thread reading it acts at once.
+
+    A SIGTERM within SAME_SIGTERM_S of the first counts as the same one: GNU timeout sends its
+    signal to the process and then to the process group, so one time limit can arrive as two
+    (two times in six here), which ended runs at once, their epoch in flight and summary lost.
     """
     import os
     import signal
     import socket
     import threading
+    import time
 
     from mjx_grasp import training
 
@@ -271,17 +279,17 @@ def stop_on_sigterm(run_dir) -> None:
         sys.stderr.flush()
 
     def watch(reader, writer):  # holds both: the wakeup fd is only the writer's number
-        received = 0
+        first = None
         while True:
             for signum in reader.recv(64):
                 if signum != signal.SIGTERM:
                     continue
-                received += 1
-                if received == 1:
+                if first is None:
+                    first = time.monotonic()
                     training.request_stop()
                     say("train.py: stop requested (SIGTERM); ending after the epoch in flight "
                         "(a second SIGTERM ends it now)")
-                else:
+                elif time.monotonic() - first >= SAME_SIGTERM_S:
                     say(f"train.py: stopped (second SIGTERM); outputs are in {run_dir}; "
                         f"{resume_hint(run_dir)}")
                     sys.stdout.flush()

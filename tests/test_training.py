@@ -250,10 +250,13 @@ def test_sigterm_is_acted_on_while_the_main_thread_is_held_outside_python(tmp_pa
     # train.py's SIGTERM handling. A jitted epoch holds the main thread in XLA for minutes, where no
     # Python signal handler can run. Here the main thread waits in a read that never returns, with
     # SIGTERM blocked in it, so that the signal lands in another thread and the Python-level handler
-    # never runs. The first SIGTERM asks for a stop (acted on between epochs), the second ends the
-    # process at once.
+    # never runs. The first SIGTERM asks for a stop (acted on between epochs), a second one a while
+    # later ends the process at once; one right after the first (as GNU timeout sends its signal to
+    # the process and then to its group) is the same request.
     import signal
     import time
+
+    from mjx_grasp import cli
 
     code = ("import os, signal, sys; from mjx_grasp import cli; cli.stop_on_sigterm(sys.argv[1]); "
             "signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM}); "
@@ -263,7 +266,9 @@ def test_sigterm_is_acted_on_while_the_main_thread_is_held_outside_python(tmp_pa
     try:
         assert child.stdout.readline().strip() == "ready"
         child.send_signal(signal.SIGTERM)
-        time.sleep(1.0)
+        time.sleep(0.2)  # apart enough to be received as two, within SAME_SIGTERM_S
+        child.send_signal(signal.SIGTERM)  # the same request
+        time.sleep(cli.SAME_SIGTERM_S)
         assert child.poll() is None  # the first one only asks
         child.send_signal(signal.SIGTERM)
         assert child.wait(timeout=20) == 143
