@@ -6,7 +6,10 @@ One run writes one directory:
   metrics.jsonl        one JSON record per log point (training episodes and evaluations)
   tensorboard/         the same metrics for TensorBoard
   reward.png, success.png   mean episode reward and evaluation success rate against env steps
-  summary.json         timings (compile, training, evaluation), steps/s, success milestones
+  summary.json         timings (compile, training, evaluation), steps/s, success milestones, and
+                       for a run that ended (not one stopped) cpu_replay: policy.npz's success in
+                       CPU MuJoCo
+  policy.npz           the newest checkpoint as a policy file, written when the run ends
 """
 
 from __future__ import annotations
