@@ -17,7 +17,8 @@
 #               CPU the imitation file's own 0.05 made PPO's first updates change the policy by a
 #               KL of 35 per minibatch, 0.3 by 0.08), and INIT_COUNT (default 10**12), what its
 #               normaliser statistics count as: kept, since in the ninth session's GPU run
-#               (1M) their drift alone cost 9 of the 42 grid starts the file passed (README)
+#               (1M) their drift alone cost 9 of the 42 grid starts the file passed (README).
+#               With a checkpoint, INIT_COUNT (if set) recounts its normaliser the same way.
 #   nominal_ft: only when named in RUNS; the nominal task (the paper's fixed start) fine-tuned from
 #               INIT with the same settings
 # The others with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
@@ -147,6 +148,8 @@ finetune=(--init-from "${INIT:-}" --obs_std_floor 0 --learning_rate 1e-4
 # a policy file: its std widened, its normaliser kept (see the header)
 [[ "${INIT:-}" == *.npz ]] && finetune+=(--init_policy_std "${INIT_STD:-0.3}"
                                          --init_normaliser_count "${INIT_COUNT:-1000000000000}")
+# a checkpoint: its normaliser keeps its own count unless INIT_COUNT says (10**12: kept as it is)
+[[ "${INIT:-}" != *.npz && -n "${INIT_COUNT:-}" ]] && finetune+=(--init_normaliser_count "$INIT_COUNT")
 has nominal_ft && launch nominal_ft "${changed_reward[@]}" "${finetune[@]}"
 has randomized_ft && launch randomized_ft "${changed_reward[@]}" \
   "${randomized[@]}" "${finetune[@]}"

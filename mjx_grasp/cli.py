@@ -56,7 +56,7 @@ PPO_HELP = {
     "matmul_precision": "jax_default_matmul_precision (highest avoids TF32)",
     "devices": "number of GPUs to use (default: all)",
     "init_policy_std": "with --init-from FILE.npz: start the policy's std at this (default: the file's)",
-    "init_normaliser_count": "with --init-from FILE.npz: observations the file's normaliser counts as (10**12: fixed)",
+    "init_normaliser_count": "with --init-from: observations its normaliser statistics count as (10**12: fixed; default: a file's 1M, a checkpoint's own)",
     "stagger_episodes": "start each training env's first episode at a random step (envs out of phase)",
     "target_success": "stop once an evaluation reaches this success rate, e.g. 0.95",
     "cpu_replay_episodes": "at the end, export policy.npz and replay it this many episodes in "

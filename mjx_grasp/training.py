@@ -110,10 +110,11 @@ class PPOConfig:
     # With --init-from FILE.npz: the std of the policy's Gaussian (pre-tanh) set to this for every
     # action at the start, in place of the file's (train.py imitate writes 0.05). None: the file's.
     init_policy_std: float | None = None
-    # With --init-from FILE.npz: how many observations the file's normaliser statistics count as.
+    # With --init-from: how many observations the normaliser statistics it starts from count as.
     # Brax's running mean and variance then move by (new observations) / (count): 1M lets them
-    # drift towards the new task's; 10**12 keeps them the file's.
-    init_normaliser_count: int = 1_000_000
+    # drift towards the new task's; 10**12 keeps them. None: a policy file's count as 1M, a
+    # checkpoint's keep their own count (the observations its run saw).
+    init_normaliser_count: int | None = None
     # Start each training env's first episode at a random step (wrappers.StaggeredEpisodes), so
     # that the envs' fixed-length episodes run out of phase instead of in lockstep, where one
     # iteration's unrolls all cover the same few steps of the episode.
@@ -165,7 +166,7 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
             raise ConfigError(f"num_envs ({ppo.num_envs}) must divide evenly over {use} devices")
         if ppo.batch_size % use:
             raise ConfigError(f"batch_size ({ppo.batch_size}) must divide evenly over {use} devices")
-    if ppo.init_normaliser_count < 1 or ppo.init_normaliser_count >= 2**63:
+    if ppo.init_normaliser_count is not None and not 1 <= ppo.init_normaliser_count < 2**63:
         raise ConfigError(f"init_normaliser_count must be in [1, 2**63), got {ppo.init_normaliser_count}")
     if ppo.init_policy_std is not None and not ppo.init_policy_std > 0.01:
         raise ConfigError(f"init_policy_std must be above 0.01, got {ppo.init_policy_std}")
@@ -216,12 +217,38 @@ def latest_checkpoint(path: str | Path) -> Path | None:
     return None
 
 
+#: What a policy file's normaliser statistics count as unless --init_normaliser_count says.
+FILE_NORMALISER_COUNT = 1_000_000
+
+
+def normaliser_counted_as(state, n: int):
+    """Brax's running statistics `state` with its mean and std kept, as if from n observations."""
+    import jax.numpy as jnp
+    from brax.training import types as brax_types
+
+    if isinstance(state.count, brax_types.UInt64):
+        count = brax_types.UInt64(hi=jnp.asarray(n >> 32, jnp.asarray(state.count.hi).dtype),
+                                  lo=jnp.asarray(n & 0xFFFFFFFF, jnp.asarray(state.count.lo).dtype))
+    else:
+        count = jnp.asarray(n, jnp.asarray(state.count).dtype)
+    # Welford's sum of squared deviations, which with the count gives back the std
+    return state.replace(count=count, summed_variance=jnp.asarray(state.std) ** 2 * float(n))
+
+
+def checkpoint_params(path: str | Path, ppo: "PPOConfig"):
+    """(normaliser state, policy params, value params) of a Brax checkpoint, its normaliser
+    counted as ppo.init_normaliser_count observations (when set)."""
+    (normaliser, policy, value, *_), _ = load_params(path)
+    if ppo.init_normaliser_count is not None:
+        normaliser = normaliser_counted_as(normaliser, ppo.init_normaliser_count)
+    return normaliser, policy, value
+
+
 def policy_file_params(path: str | Path, ppo: "PPOConfig"):
     """(normaliser state, policy params) in Brax's structures from a policy file, to start PPO
     from (e.g. from `train.py imitate`). ConfigError (one line) if the file does not fit `ppo`'s
     policy network. The normaliser's running sums are set so that Brax's std is the file's."""
     import jax.numpy as jnp
-    from brax.training import types as brax_types
     from brax.training.acme import running_statistics, specs
 
     from mjx_grasp import task
@@ -237,16 +264,9 @@ def policy_file_params(path: str | Path, ppo: "PPOConfig"):
         raise ConfigError(f"{path}: its network ({policy.activation}, hidden {list(hidden)}) is not "
                           f"the run's (relu, --policy_hidden_layer_sizes "
                           f"{','.join(map(str, ppo.policy_hidden_layer_sizes))})")
-    n = ppo.init_normaliser_count
     state = running_statistics.init_state(specs.Array((task.OBSERVATION_SIZE,), jnp.float32))
-    if isinstance(state.count, brax_types.UInt64):
-        count = brax_types.UInt64(hi=jnp.asarray(n >> 32, jnp.asarray(state.count.hi).dtype),
-                                  lo=jnp.asarray(n & 0xFFFFFFFF, jnp.asarray(state.count.lo).dtype))
-    else:
-        count = jnp.asarray(n, state.count.dtype)
-    state = state.replace(count=count, mean=jnp.asarray(policy.obs_mean),
-                          std=jnp.asarray(policy.obs_std),
-                          summed_variance=jnp.asarray(policy.obs_std) ** 2 * float(n))
+    state = state.replace(mean=jnp.asarray(policy.obs_mean), std=jnp.asarray(policy.obs_std))
+    state = normaliser_counted_as(state, ppo.init_normaliser_count or FILE_NORMALISER_COUNT)
     kernels, biases = policy.kernels, policy.biases
     if ppo.init_policy_std is not None:
         kernels, biases = with_constant_std(kernels, biases, ppo.init_policy_std)
@@ -579,10 +599,12 @@ def prepare_run(
         raise ConfigError(str(err)) from None
     if restore is not None and restore.suffix == ".npz":
         policy_file_params(restore, config.ppo)
-    elif not resume and (config.ppo.init_policy_std is not None or config.ppo.init_normaliser_count
-                         != PPOConfig.init_normaliser_count):
-        raise ConfigError("init_policy_std and init_normaliser_count set how a policy file starts: "
-                          "they need --init-from FILE.npz")
+    elif not resume and config.ppo.init_policy_std is not None:
+        raise ConfigError("init_policy_std sets how a policy file starts: it needs --init-from "
+                          "FILE.npz")
+    if not resume and restore is None and config.ppo.init_normaliser_count is not None:
+        raise ConfigError("init_normaliser_count sets how a fine-tune's normaliser starts: it needs "
+                          "--init-from")
     if start_step >= config.ppo.num_timesteps:
         raise ConfigError(f"{run_dir} already reached {start_step} of "
                           f"{config.ppo.num_timesteps} steps: raise --num_timesteps to go on")
@@ -703,6 +725,8 @@ def train(
             raise KeyboardInterrupt  # after the save, before this epoch's evaluation
 
     from_file = restore is not None and restore.suffix == ".npz"  # a policy file, not a checkpoint
+    # a fine-tune from a checkpoint whose normaliser starts recounted (not a resumed run's own)
+    recount = restore is not None and not (from_file or resume) and ppo.init_normaliser_count
     kwargs = dict(
         num_timesteps=remaining,
         num_envs=ppo.num_envs,
@@ -743,9 +767,10 @@ def train(
         training_metrics_steps=log_every,
         progress_fn=progress_fn,
         policy_params_fn=policy_params_fn,
-        restore_checkpoint_path=str(restore) if restore and not from_file else None,
+        restore_checkpoint_path=str(restore) if restore and not (from_file or recount) else None,
         # A policy file has no value network: the value params start fresh.
-        restore_params=(*policy_file_params(restore, ppo), None) if from_file else None,
+        restore_params=((*policy_file_params(restore, ppo), None) if from_file
+                        else checkpoint_params(restore, ppo) if recount else None),
         restore_value_fn=not from_file,
         # Brax evaluates on process 0 alone while the other processes wait for it in their next
         # collective; on CPUs (gloo) that wait outlasts its time-out. Multi-process runs log

@@ -147,6 +147,30 @@ def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path, monkeypatch)
     assert result.final_step >= 120
 
 
+def test_a_fine_tune_s_normaliser_can_start_recounted(tiny_run, tmp_path):
+    """`--init-from CHECKPOINT --init_normaliser_count 10**12`: the checkpoint's mean and std, as
+    if from 10**12 observations, so that the new task's observations hardly move them; the
+    policy and value params are the checkpoint's."""
+    run_dir, _ = tiny_run
+    (norm, policy, value, *_), _ = training.load_params(run_dir)
+    ppo = override(training.PPOConfig(), {**TINY_PPO, "init_normaliser_count": 10**12})
+    start_norm, start_policy, start_value = training.checkpoint_params(
+        training.latest_checkpoint(run_dir), ppo)
+    np.testing.assert_array_equal(start_norm.mean, norm.mean)
+    np.testing.assert_allclose(start_norm.std, norm.std, rtol=1e-6)
+    for started, saved in ((start_policy, policy), (start_value, value)):
+        jax.tree_util.tree_map(np.testing.assert_array_equal, started, saved)
+
+    config = training.RunConfig(task=tiny_config(object_offset=(0.0, 0.1)).task, ppo=ppo)
+    training.train(tmp_path / "ft", config, init_from=run_dir, show_progress=False)
+    (after, *_), _ = training.load_params(tmp_path / "ft")
+    count = after.count if not hasattr(after.count, "hi") else (
+        int(after.count.hi) * 2**32 + int(after.count.lo))
+    assert 10**12 < int(count) < 10**12 + 10**4  # its own observations added
+    # The cube moved 10 cm, yet the mean moved by no more than a part in 10**7 of that.
+    np.testing.assert_allclose(after.mean, norm.mean, atol=1e-6)
+
+
 def test_fine_tune_from_a_policy_file_starts_from_its_network_and_normaliser(tmp_path):
     """`--init-from FILE.npz` (e.g. from `train.py imitate`): the policy network and observation
     normaliser are the file's, the value network starts fresh. At learning rate 1e-9 the run ends
@@ -342,8 +366,8 @@ def _cli(*args, cwd=ROOT):
     (["--task.reward.nope", "1"], "unrecognized arguments"),
     (["--eval_action_rule", "median"], "eval_action_rule must be tanh_mean or squashed_mean"),
     (["--learning_rate_schedule", "cosine"], "learning_rate_schedule must be none or adaptive_kl"),
-    (["--init_policy_std", "0.3"], "need --init-from FILE.npz"),
-    (["--init_normaliser_count", "5"], "need --init-from FILE.npz"),
+    (["--init_policy_std", "0.3"], "needs --init-from FILE.npz"),
+    (["--init_normaliser_count", "5"], "needs --init-from"),
     (["--init_normaliser_count", "0"], "init_normaliser_count must be in [1, 2**63)"),
     (["--obs_std_floor", "-0.1"], "obs_std_floor must be 0 or more"),
     (["--obs_clip", "0"], "obs_clip must be positive"),
