@@ -726,7 +726,8 @@ def train(
 
     from_file = restore is not None and restore.suffix == ".npz"  # a policy file, not a checkpoint
     # a fine-tune from a checkpoint whose normaliser starts recounted (not a resumed run's own)
-    recount = restore is not None and not (from_file or resume) and ppo.init_normaliser_count
+    recount = (restore is not None and not (from_file or resume)
+               and ppo.init_normaliser_count is not None)
     kwargs = dict(
         num_timesteps=remaining,
         num_envs=ppo.num_envs,

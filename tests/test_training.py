@@ -167,7 +167,7 @@ def test_a_fine_tune_s_normaliser_can_start_recounted(tiny_run, tmp_path):
     count = after.count if not hasattr(after.count, "hi") else (
         int(after.count.hi) * 2**32 + int(after.count.lo))
     assert 10**12 < int(count) < 10**12 + 10**4  # its own observations added
-    # The cube moved 10 cm, yet the mean moved by no more than a part in 10**7 of that.
+    # The cube moved 10 cm, yet no mean moved by more than 1e-6.
     np.testing.assert_allclose(after.mean, norm.mean, atol=1e-6)
 
 
