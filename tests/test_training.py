@@ -25,6 +25,12 @@ def tiny_config(**task_changes):
     return training.RunConfig(task=task, ppo=override(training.PPOConfig(), TINY_PPO))
 
 
+def _observations_counted(normaliser) -> int:
+    """Brax's running-statistics count: an integer, or a UInt64 of two 32-bit halves."""
+    count = normaliser.count
+    return int(count.hi) * 2**32 + int(count.lo) if hasattr(count, "hi") else int(count)
+
+
 def _records(run_dir):
     return [json.loads(l) for l in (run_dir / "metrics.jsonl").read_text().splitlines()]
 
@@ -143,7 +149,7 @@ def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path, monkeypatch)
     params, _ = training.load_params(tmp_path / "ft")
     # The normaliser carried on from the checkpoint: it has seen more observations than this
     # short run alone gave it.
-    assert int(params[0].count) > int(start_params[0].count) > 0
+    assert _observations_counted(params[0]) > _observations_counted(start_params[0]) > 0
     assert result.final_step >= 120
 
 
@@ -164,9 +170,7 @@ def test_a_fine_tune_s_normaliser_can_start_recounted(tiny_run, tmp_path):
     config = training.RunConfig(task=tiny_config(object_offset=(0.0, 0.1)).task, ppo=ppo)
     training.train(tmp_path / "ft", config, init_from=run_dir, show_progress=False)
     (after, *_), _ = training.load_params(tmp_path / "ft")
-    count = after.count if not hasattr(after.count, "hi") else (
-        int(after.count.hi) * 2**32 + int(after.count.lo))
-    assert 10**12 < int(count) < 10**12 + 10**4  # its own observations added
+    assert 10**12 < _observations_counted(after) < 10**12 + 10**4  # its own observations added
     # The cube moved 10 cm, yet no mean moved by more than 1e-6.
     np.testing.assert_allclose(after.mean, norm.mean, atol=1e-6)
 
@@ -245,9 +249,7 @@ def test_a_policy_file_s_normaliser_counts_as_many_observations_as_asked():
     for count in (1_000_000, 10**12):
         state, _ = training.policy_file_params(
             imitated, training.PPOConfig(init_normaliser_count=count))
-        counted = state.count if not hasattr(state.count, "hi") else (
-            int(state.count.hi) * 2**32 + int(state.count.lo))
-        assert int(counted) == count
+        assert _observations_counted(state) == count
         np.testing.assert_allclose(state.mean, file_policy.obs_mean)
         # Welford's sum of squared deviations: what gives back the file's std at this count
         np.testing.assert_allclose(np.sqrt(np.asarray(state.summed_variance) / count),
