@@ -228,6 +228,8 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     s = result.summary
     line = {k: s[k] for k in ("final_step", "final_success", "wall_s", "compile_s",
                               "train_steps_per_s")}
+    if s.get("best_eval"):
+        line["best_step"], line["best_success"] = s["best_eval"]["step"], s["best_eval"]["success"]
     if "cpu_replay" in s:
         line["cpu_replay_success"] = s["cpu_replay"]["success_rate"]
     print(json.dumps(line, default=str))
@@ -334,11 +336,14 @@ def export_main(argv: Sequence[str]) -> int:
                            description="Write a run's (or a checkpoint's) policy as one .npz file.")
     parser.add_argument("run", metavar="RUN_DIR", help="a run directory or a checkpoint folder")
     parser.add_argument("-o", "--output", required=True, help="the .npz file to write")
+    parser.add_argument("--best", action="store_true",
+                        help="the run's checkpoint whose evaluation had the highest success rate "
+                             "(the latest of equals), not its newest")
     args = parser.parse_args(list(argv))
     from mjx_grasp import policy_file, training
 
     try:
-        path = policy_file.export_run(args.run, args.output)
+        path = policy_file.export_run(args.run, args.output, best=args.best)
     except (training.ConfigError, policy_file.PolicyFileError, ValueError) as err:
         fail(parser.prog, str(err))
     print(f"wrote {path}")

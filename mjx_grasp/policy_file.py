@@ -252,16 +252,26 @@ def export_params(path, params, task_config, activation: str = "relu", training:
     return write(path, policy_arrays(params, obs_std_floor), activation, meta)
 
 
-def export_run(run: str | Path, output: str | Path) -> Path:
-    """Export the newest checkpoint of a run directory (or a checkpoint folder) as a policy file."""
+def export_run(run: str | Path, output: str | Path, best: bool = False) -> Path:
+    """Export the newest checkpoint of a run directory (or a checkpoint folder) as a policy file;
+    with best, the run's checkpoint whose evaluation succeeded most (training.best_checkpoint)."""
     from mjx_grasp import training
 
     run = Path(run)
+    if best:
+        found = training.best_checkpoint(run)
+        if found is None:
+            raise training.ConfigError(f"{run}: no checkpoint of this run directory has an "
+                                       f"evaluation in its metrics.jsonl")
+        run = found[2]
     params, ckpt = training.load_params(run)
     run_dir = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else run
     config, saved = training.load_run_config(run_dir)
     info = {"checkpoint": str(ckpt), "env_steps": int(ckpt.name), "devices": saved.get("devices"),
             "ppo": saved.get("ppo")}
+    evaluated = {step: rate for step, rate, _ in training.evaluated_checkpoints(run_dir)}
+    if int(ckpt.name) in evaluated:  # the success rate of its evaluation during training
+        info["eval_success"] = evaluated[int(ckpt.name)]
     summary = run_dir / "summary.json"
     if summary.is_file():
         info["summary"] = json.loads(summary.read_text())

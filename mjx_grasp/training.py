@@ -217,6 +217,42 @@ def latest_checkpoint(path: str | Path) -> Path | None:
     return None
 
 
+def evaluated_checkpoints(run_dir: str | Path) -> list[tuple[int, float, Path]]:
+    """(env steps, evaluation success rate, checkpoint) of each of a run's checkpoints that an
+    evaluation measured, by step. Brax saves an epoch's params and then evaluates those same
+    params at the same step, so a checkpoint and metrics.jsonl's eval record share their step.
+    Where a step was evaluated twice (a resumed run evaluates its start again) the later counts."""
+    run_dir = Path(run_dir)
+    metrics, folder = run_dir / "metrics.jsonl", checkpoint_dir(run_dir)
+    if not metrics.is_file() or not folder.is_dir():
+        return []
+    success = {}
+    for line in metrics.read_text().splitlines():
+        try:
+            record = json.loads(line)
+        except ValueError:
+            continue  # a line cut short by a hard stop
+        rate = record.get("eval/episode_success_delta")
+        if record.get("kind") == "eval" and rate is not None:
+            success[int(record["step"])] = float(rate)
+    found = []
+    for step, rate in sorted(success.items()):
+        path = folder / f"{step:012d}"
+        if (path / "ppo_network_config.json").is_file():
+            found.append((step, rate, Path(os.path.abspath(path))))
+    return found
+
+
+def best_checkpoint(run_dir: str | Path) -> tuple[int, float, Path] | None:
+    """The evaluated checkpoint with the highest success rate (the latest of equals), or None.
+
+    Fine-tunes here often peak and then fall (README, Status), so the newest checkpoint is not
+    always the one to keep. With few or redrawn evaluation starts the peak is partly luck: check
+    the file it exports (`eval.py --paper`)."""
+    found = evaluated_checkpoints(run_dir)
+    return max(found, key=lambda f: (f[1], f[0])) if found else None
+
+
 #: What a policy file's normaliser statistics count as unless --init_normaliser_count says.
 FILE_NORMALISER_COUNT = 1_000_000
 
@@ -807,10 +843,14 @@ def train(
         "final_success": last_eval.get("eval/episode_success_delta"),
         "final_eval_reward": last_eval.get("eval/episode_reward"),
         "success_reached": state["reached"],
+        "best_eval": None,
         "devices": meta["devices"],
         "processes": meta["processes"],
         "num_envs": ppo.num_envs,
     }
+    best = best_checkpoint(run_dir) if lead else None
+    if best is not None:  # over all of the run's checkpoints, an earlier leg's included
+        summary["best_eval"] = {"step": best[0], "success": best[1], "checkpoint": str(best[2])}
     name = "summary.json" if not resume else f"summary-from-{start_step}.json"
     (run_dir / name).write_text(json.dumps(summary, indent=2))
     if interrupted:

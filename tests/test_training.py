@@ -397,6 +397,66 @@ def test_export_command_writes_the_policy_file_and_says_only_that(tiny_run, tmp_
     assert policy(np.zeros(policy.observation_size)).shape == (policy.action_size,)
 
 
+def _fake_run(run_dir, evals, checkpoints):
+    """A run directory with eval records {step: success} and empty checkpoint folders."""
+    run_dir.mkdir()
+    lines = [json.dumps({"kind": "eval", "step": step, "eval/episode_success_delta": rate})
+             for step, rate in evals]
+    lines.insert(1, json.dumps({"kind": "train", "step": 5, "episode/sum_reward": 1.0}))
+    (run_dir / "metrics.jsonl").write_text("\n".join(lines) + '\n{"kind": "ev')  # a cut-off line
+    for step in checkpoints:
+        folder = run_dir / "checkpoints" / f"{step:012d}"
+        folder.mkdir(parents=True)
+        (folder / "ppo_network_config.json").write_text("{}")
+    return run_dir
+
+
+def test_the_best_checkpoint_is_the_evaluated_one_that_succeeded_most(tmp_path):
+    # Brax saves an epoch's params, then evaluates them at the same step: checkpoint N's success
+    # rate is the eval record at step N. The start (step 0) has no checkpoint of its own, and a
+    # run stopped after a save has a checkpoint with no evaluation: neither can be the best.
+    run_dir = _fake_run(tmp_path / "run",
+                        evals=[(0, 1.0), (100, 0.5), (200, 0.75), (300, 0.25), (400, 0.75)],
+                        checkpoints=[100, 200, 300, 400, 500])
+    found = training.evaluated_checkpoints(run_dir)
+    assert [(step, rate) for step, rate, _ in found] == [
+        (100, 0.5), (200, 0.75), (300, 0.25), (400, 0.75)]
+    step, rate, path = training.best_checkpoint(run_dir)
+    assert (step, rate) == (400, 0.75)  # the latest of the two at 75%
+    assert path == (run_dir / "checkpoints" / "000000000400").resolve()
+    # A resumed run evaluates its start again: the later measurement of a step counts.
+    with open(run_dir / "metrics.jsonl", "a") as f:
+        f.write("\n" + json.dumps({"kind": "eval", "step": 400, "eval/episode_success_delta": 0.5}))
+    assert training.best_checkpoint(run_dir)[:2] == (200, 0.75)
+    assert training.best_checkpoint(_fake_run(tmp_path / "none", [(0, 1.0)], [100])) is None
+
+
+def test_export_best_writes_the_checkpoint_that_succeeded_most(tiny_run, tmp_path):
+    import shutil
+
+    from mjx_grasp import NumpyPolicy
+
+    run_dir = shutil.copytree(tiny_run[0], tmp_path / "run")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["best_eval"]["step"] == max(  # the tiny run's evaluations, ties to the latest
+        training.evaluated_checkpoints(run_dir), key=lambda f: (f[1], f[0]))[0]
+    # Make its first evaluated checkpoint the best one: the export follows the metrics.
+    records = _records(run_dir)
+    first = min(step for step, _, _ in training.evaluated_checkpoints(run_dir))
+    for r in records:
+        if r["kind"] == "eval":
+            r["eval/episode_success_delta"] = 0.9 if r["step"] == first else 0.1
+    (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    out = _cli("export", str(run_dir), "--best", "-o", str(tmp_path / "best.npz"))
+    assert out.returncode == 0, out.stderr
+    meta = NumpyPolicy.load(tmp_path / "best.npz").metadata["training"]
+    assert (meta["env_steps"], meta["eval_success"]) == (first, 0.9)
+    assert first < int(training.latest_checkpoint(run_dir).name)  # not the newest (plain export's)
+    out = _cli("export", str(tmp_path), "--best", "-o", str(tmp_path / "none.npz"))
+    assert out.returncode == 2 and "no checkpoint of this run directory has an evaluation" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and not (tmp_path / "none.npz").exists()
+
+
 def test_resume_without_a_checkpoint_is_refused(tmp_path):
     out = _cli("--resume", str(tmp_path))
     assert out.returncode == 2 and "not a run directory" in out.stderr
