@@ -438,8 +438,10 @@ def test_export_best_writes_the_checkpoint_that_succeeded_most(tiny_run, tmp_pat
 
     run_dir = shutil.copytree(tiny_run[0], tmp_path / "run")
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["best_eval"]["step"] == max(  # the tiny run's evaluations, ties to the latest
-        training.evaluated_checkpoints(run_dir), key=lambda f: (f[1], f[0]))[0]
+    # the best of the checkpoints there were when it was written (the latest of equals); a test
+    # of resume may have trained the run on since
+    then = [f for f in training.evaluated_checkpoints(run_dir) if f[0] <= summary["final_step"]]
+    assert summary["best_eval"]["step"] == max(then, key=lambda f: (f[1], f[0]))[0]
     # Make its first evaluated checkpoint the best one: the export follows the metrics.
     records = _records(run_dir)
     first = min(step for step, _, _ in training.evaluated_checkpoints(run_dir))
