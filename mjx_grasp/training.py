@@ -217,21 +217,31 @@ def latest_checkpoint(path: str | Path) -> Path | None:
     return None
 
 
+def read_metrics(run_dir: str | Path) -> list[dict]:
+    """A run's metrics.jsonl records, oldest first ([] if it has none). A last line cut short
+    (a run killed mid-write) is left out."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if not path.is_file():
+        return []
+    records = []
+    for line in path.read_text().splitlines():
+        try:
+            records.append(json.loads(line))
+        except ValueError:
+            continue  # blank, or cut short
+    return records
+
+
 def evaluated_checkpoints(run_dir: str | Path) -> list[tuple[int, float, Path]]:
     """(env steps, evaluation success rate, checkpoint) of each of a run's checkpoints that an
     evaluation measured, by step. Brax saves an epoch's params and then evaluates those same
     params at the same step, so a checkpoint and metrics.jsonl's eval record share their step.
     Where a step was evaluated twice (a resumed run evaluates its start again) the later counts."""
-    run_dir = Path(run_dir)
-    metrics, folder = run_dir / "metrics.jsonl", checkpoint_dir(run_dir)
-    if not metrics.is_file() or not folder.is_dir():
+    folder = checkpoint_dir(run_dir)
+    if not folder.is_dir():
         return []
     success = {}
-    for line in metrics.read_text().splitlines():
-        try:
-            record = json.loads(line)
-        except ValueError:
-            continue  # a line cut short by a hard stop
+    for record in read_metrics(run_dir):
         rate = record.get("eval/episode_success_delta")
         if record.get("kind") == "eval" and rate is not None:
             success[int(record["step"])] = float(rate)
@@ -430,15 +440,9 @@ class RunLogger:
                         dynamic_ncols=True, disable=not show_progress, smoothing=0.1,
                         bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}, "
                                    "{rate_fmt}]{postfix}")
-        self.records = self._read_existing()
+        self.records = read_metrics(run_dir)  # a resumed run's earlier records, for the plots
         self.last_reward = self.last_success = None
         self.first_train_log_time = None
-
-    def _read_existing(self) -> list[dict]:
-        path = self.run_dir / "metrics.jsonl"
-        if not path.is_file():
-            return []
-        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
     def log(self, kind: str, step: int, metrics: dict[str, Any]) -> dict:
         step = int(step) + self.step_offset
