@@ -434,7 +434,15 @@ class RunLogger:
 
         self.run_dir = run_dir
         self.step_offset = step_offset
-        self.jsonl = open(run_dir / "metrics.jsonl", "a")
+        self.jsonl = open(run_dir / "metrics.jsonl", "a+b")  # appends, wherever it has read
+        last_byte = b"\n"
+        if self.jsonl.tell():
+            self.jsonl.seek(-1, os.SEEK_END)
+            last_byte = self.jsonl.read(1)
+        if last_byte != b"\n":
+            # An earlier run was killed mid-write: end its cut line, so that the next record
+            # starts a line of its own instead of joining the cut one (and being lost with it)
+            self.jsonl.write(b"\n")
         self.tb = SummaryWriter(str(run_dir / "tensorboard"))
         self.bar = tqdm(total=total_steps, initial=step_offset, unit="step", unit_scale=True,
                         dynamic_ncols=True, disable=not show_progress, smoothing=0.1,
@@ -449,7 +457,7 @@ class RunLogger:
         values = {k: float(v) for k, v in metrics.items() if _is_scalar(v)}
         record = {"kind": kind, "step": step, "time": time.time(), **values}
         self.records.append(record)
-        self.jsonl.write(json.dumps(record) + "\n")
+        self.jsonl.write((json.dumps(record) + "\n").encode())
         self.jsonl.flush()
         for k, v in values.items():
             self.tb.add_scalar(k, v, step)

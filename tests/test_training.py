@@ -431,6 +431,17 @@ def test_the_best_checkpoint_is_the_evaluated_one_that_succeeded_most(tmp_path):
     assert training.best_checkpoint(_fake_run(tmp_path / "none", [(0, 1.0)], [100])) is None
 
 
+def test_a_resumed_log_starts_after_a_line_cut_short(tmp_path):
+    # A run killed mid-write leaves a last line with no end; the resumed run's first record
+    # must not join it (it would be lost to every later read).
+    run_dir = _fake_run(tmp_path / "run", evals=[(0, 0.5), (100, 0.75)], checkpoints=[100])
+    logger = training.RunLogger(run_dir, total_steps=300, step_offset=100, show_progress=False)
+    logger.log("eval", 100, {"eval/episode_success_delta": 1.0})
+    logger.close()
+    steps = [(r["kind"], r["step"]) for r in training.read_metrics(run_dir)]
+    assert steps == [("eval", 0), ("train", 5), ("eval", 100), ("eval", 200)]
+
+
 def test_export_best_writes_the_checkpoint_that_succeeded_most(tiny_run, tmp_path):
     import shutil
 
