@@ -258,8 +258,10 @@ def export_run(run: str | Path, output: str | Path, best: bool = False) -> Path:
     from mjx_grasp import training
 
     run = Path(run)
+    evaluated = None
     if best:
-        found = training.best_checkpoint(run)
+        evaluated = training.evaluated_checkpoints(run)
+        found = training.best_of(evaluated)
         if found is None:
             raise training.ConfigError(f"{run}: no checkpoint of this run directory has an "
                                        f"evaluation in its metrics.jsonl")
@@ -267,14 +269,17 @@ def export_run(run: str | Path, output: str | Path, best: bool = False) -> Path:
     params, ckpt = training.load_params(run)
     run_dir = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else run
     config, saved = training.load_run_config(run_dir)
-    info = {"checkpoint": str(ckpt), "env_steps": int(ckpt.name), "devices": saved.get("devices"),
+    step = int(ckpt.name)
+    info = {"checkpoint": str(ckpt), "env_steps": step, "devices": saved.get("devices"),
             "ppo": saved.get("ppo")}
-    evaluated = {step: rate for step, rate, _ in training.evaluated_checkpoints(run_dir)}
-    if int(ckpt.name) in evaluated:  # the success rate of its evaluation during training
-        info["eval_success"] = evaluated[int(ckpt.name)]
-    summary = run_dir / "summary.json"
-    if summary.is_file():
-        info["summary"] = json.loads(summary.read_text())
+    if evaluated is None:
+        evaluated = training.evaluated_checkpoints(run_dir)
+    rates = {at: rate for at, rate, _ in evaluated}
+    if step in rates:  # the success rate of its evaluation during training
+        info["eval_success"] = rates[step]
+    summary = training.leg_summary(run_dir, step)
+    if summary is not None:
+        info["summary"] = summary
     if tuple(config.ppo.policy_hidden_layer_sizes) and len(params[1]["params"]) != (
             len(config.ppo.policy_hidden_layer_sizes) + 1):
         raise PolicyFileError(f"{ckpt}: checkpoint layers do not match the run's network config")

@@ -259,8 +259,12 @@ def best_checkpoint(run_dir: str | Path) -> tuple[int, float, Path] | None:
     Fine-tunes here often peak and then fall (README, Status), so the newest checkpoint is not
     always the one to keep. With few or redrawn evaluation starts the peak is partly luck: check
     the file it exports (`eval.py --paper`)."""
-    found = evaluated_checkpoints(run_dir)
-    return max(found, key=lambda f: (f[1], f[0])) if found else None
+    return best_of(evaluated_checkpoints(run_dir))
+
+
+def best_of(evaluated: list[tuple[int, float, Path]]) -> tuple[int, float, Path] | None:
+    """Of evaluated_checkpoints' list, the highest success rate (the latest of equals), or None."""
+    return max(evaluated, key=lambda f: (f[1], f[0])) if evaluated else None
 
 
 #: What a policy file's normaliser statistics count as unless --init_normaliser_count says.
@@ -319,6 +323,25 @@ def policy_file_params(path: str | Path, ppo: "PPOConfig"):
     layers = {f"hidden_{i}": {"kernel": jnp.asarray(k), "bias": jnp.asarray(b)}
               for i, (k, b) in enumerate(zip(kernels, biases))}
     return state, {"params": layers}
+
+
+def leg_summary(run_dir: str | Path, step: int) -> dict[str, Any] | None:
+    """The summary of the leg of run_dir that saved checkpoint `step`, or None: summary.json for
+    the run's first leg, summary-from-N.json for the leg resumed at N. A leg saves only after its
+    start, so checkpoint N itself is the leg before's."""
+    run_dir = Path(run_dir)
+    legs = {0: run_dir / "summary.json"}
+    for path in run_dir.glob("summary-from-*.json"):
+        start = path.stem.removeprefix("summary-from-")
+        if start.isdigit():
+            legs[int(start)] = path
+    starts = [start for start, path in legs.items() if start < step and path.is_file()]
+    if not starts:
+        return None
+    try:
+        return json.loads(legs[max(starts)].read_text())
+    except ValueError:
+        return None  # cut short: the leg was killed while writing it
 
 
 #: What a run's config.json without these fields trained with (Brax's own normalisation).

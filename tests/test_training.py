@@ -85,7 +85,9 @@ def test_a_finished_run_replays_its_final_policy_in_cpu_mujoco(tiny_run):
     assert policy.metadata["task_config"]["episode_length"] == 20  # the run's task
 
 
-def test_resume_continues_the_step_count(tiny_run):
+def test_resume_continues_the_step_count(tiny_run, tmp_path):
+    from mjx_grasp import NumpyPolicy, policy_file
+
     run_dir, first = tiny_run
     # as `train.py --resume RUN_DIR --num_timesteps 240` does
     result = training.train(run_dir, resume=True, show_progress=False, num_timesteps=240)
@@ -97,6 +99,13 @@ def test_resume_continues_the_step_count(tiny_run):
     steps = sorted(int(p.name) for p in (run_dir / "checkpoints").iterdir())
     # The first run's checkpoints stay; the resumed run's are numbered on from its last one.
     assert first.final_step in steps and steps[-1] == result.final_step > first.final_step
+    # Each leg writes its own summary, and a policy file exported from a checkpoint carries the
+    # summary of the leg that saved it (the last checkpoint of the first leg is the resumed start).
+    assert json.loads((run_dir / f"summary-from-{first.final_step}.json").read_text())[
+        "final_step"] == result.final_step
+    for step, leg_start in ((first.final_step, 0), (result.final_step, first.final_step)):
+        path = policy_file.export_run(run_dir / "checkpoints" / f"{step:012d}", tmp_path / "p.npz")
+        assert NumpyPolicy.load(path).metadata["training"]["summary"]["start_step"] == leg_start
 
 
 def test_a_resumed_run_keeps_its_evaluation_spacing():
