@@ -107,9 +107,13 @@ class PPOConfig:
     # cpu_replay). The evaluations run in MJX, and a policy that succeeds there can fail in C
     # MuJoCo: at the fixed start one CPU run's 100% policy went 0/10 (README, Status). 0: off.
     cpu_replay_episodes: int = 10
-    # With --init-from FILE.npz: the std of the policy's Gaussian (pre-tanh) set to this for every
-    # action at the start, in place of the file's (train.py imitate writes 0.05). None: the file's.
+    # With --init-from: the std of the policy's Gaussian (pre-tanh) set to this for every action
+    # at the start, in place of the file's or checkpoint's (train.py imitate writes 0.05). None:
+    # theirs.
     init_policy_std: float | None = None
+    # With --init-from CHECKPOINT: start the value network afresh instead of from the checkpoint's
+    # (whose values are the old task's). A policy file has none: its runs always start it afresh.
+    fresh_value_network: bool = False
     # With --init-from: how many observations the normaliser statistics it starts from count as.
     # Brax's running mean and variance then move by (new observations) / (count): 1M lets them
     # drift towards the new task's; 10**12 keeps them. None: a policy file's count as 1M, a
@@ -286,12 +290,30 @@ def normaliser_counted_as(state, n: int):
 
 
 def checkpoint_params(path: str | Path, ppo: "PPOConfig"):
-    """(normaliser state, policy params, value params) of a Brax checkpoint, its normaliser
-    counted as ppo.init_normaliser_count observations (when set)."""
+    """(normaliser state, policy params, value params) of a Brax checkpoint to fine-tune from, its
+    normaliser counted as ppo.init_normaliser_count observations and its policy's std set to
+    ppo.init_policy_std (each when set)."""
     (normaliser, policy, value, *_), _ = load_params(path)
     if ppo.init_normaliser_count is not None:
         normaliser = normaliser_counted_as(normaliser, ppo.init_normaliser_count)
+    if ppo.init_policy_std is not None:
+        policy = policy_with_constant_std(policy, ppo.init_policy_std)
     return normaliser, policy, value
+
+
+def policy_with_constant_std(policy, std: float):
+    """Brax policy params {"params": {"hidden_i": {kernel, bias}}} whose Gaussian std is `std`
+    for every action (policy_file.with_constant_std)."""
+    import jax.numpy as jnp
+
+    from mjx_grasp.policy_file import with_constant_std
+
+    layers = policy["params"]
+    names = sorted(layers, key=lambda n: int(n.rsplit("_", 1)[-1]))
+    kernels, biases = with_constant_std([layers[n]["kernel"] for n in names],
+                                        [layers[n]["bias"] for n in names], std)
+    return {"params": {n: {"kernel": jnp.asarray(k), "bias": jnp.asarray(b)}
+                       for n, k, b in zip(names, kernels, biases)}}
 
 
 def policy_file_params(path: str | Path, ppo: "PPOConfig"):
@@ -670,12 +692,13 @@ def prepare_run(
         raise ConfigError(str(err)) from None
     if restore is not None and restore.suffix == ".npz":
         policy_file_params(restore, config.ppo)
-    elif not resume and config.ppo.init_policy_std is not None:
-        raise ConfigError("init_policy_std sets how a policy file starts: it needs --init-from "
-                          "FILE.npz")
-    if not resume and restore is None and config.ppo.init_normaliser_count is not None:
-        raise ConfigError("init_normaliser_count sets how a fine-tune's normaliser starts: it needs "
-                          "--init-from")
+    if not resume and restore is None:
+        for name, what in (("init_policy_std", "policy's std"),
+                           ("init_normaliser_count", "normaliser"),
+                           ("fresh_value_network", "value network")):
+            if getattr(config.ppo, name) not in (None, False):
+                raise ConfigError(f"{name} sets how a fine-tune's {what} starts: it needs "
+                                  f"--init-from")
     if start_step >= config.ppo.num_timesteps:
         raise ConfigError(f"{run_dir} already reached {start_step} of "
                           f"{config.ppo.num_timesteps} steps: raise --num_timesteps to go on")
@@ -796,9 +819,9 @@ def train(
             raise KeyboardInterrupt  # after the save, before this epoch's evaluation
 
     from_file = restore is not None and restore.suffix == ".npz"  # a policy file, not a checkpoint
-    # a fine-tune from a checkpoint whose normaliser starts recounted (not a resumed run's own)
-    recount = (restore is not None and not (from_file or resume)
-               and ppo.init_normaliser_count is not None)
+    fine_tune = restore is not None and not (from_file or resume)  # from another run's checkpoint
+    # one whose normaliser or std starts changed (a resumed run restores its own unchanged)
+    changed = fine_tune and (ppo.init_normaliser_count, ppo.init_policy_std) != (None, None)
     kwargs = dict(
         num_timesteps=remaining,
         num_envs=ppo.num_envs,
@@ -839,11 +862,11 @@ def train(
         training_metrics_steps=log_every,
         progress_fn=progress_fn,
         policy_params_fn=policy_params_fn,
-        restore_checkpoint_path=str(restore) if restore and not (from_file or recount) else None,
+        restore_checkpoint_path=str(restore) if restore and not (from_file or changed) else None,
         # A policy file has no value network: the value params start fresh.
         restore_params=((*policy_file_params(restore, ppo), None) if from_file
-                        else checkpoint_params(restore, ppo) if recount else None),
-        restore_value_fn=not from_file,
+                        else checkpoint_params(restore, ppo) if changed else None),
+        restore_value_fn=not (from_file or (fine_tune and ppo.fresh_value_network)),
         # Brax evaluates on process 0 alone while the other processes wait for it in their next
         # collective; on CPUs (gloo) that wait outlasts its time-out. Multi-process runs log
         # training-episode success (episode/success_delta) instead.

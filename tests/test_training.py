@@ -162,10 +162,17 @@ def test_fine_tune_starts_from_the_given_params(tiny_run, tmp_path, monkeypatch)
     assert result.final_step >= 120
 
 
-def test_a_fine_tune_s_normaliser_can_start_recounted(tiny_run, tmp_path):
+def test_a_fine_tune_from_a_checkpoint_can_start_recounted_with_a_set_std_and_fresh_values(
+        tiny_run, tmp_path):
     """`--init-from CHECKPOINT --init_normaliser_count 10**12`: the checkpoint's mean and std, as
     if from 10**12 observations, so that the new task's observations hardly move them; the
-    policy and value params are the checkpoint's."""
+    policy and value params are the checkpoint's. With `--init_policy_std 0.3` as well, the
+    policy's means are the checkpoint's and its std is 0.3 for every action; with
+    `--fresh_value_network true`, the value network starts from Brax's initialisation instead of
+    the checkpoint's (whose values were learnt on the old task)."""
+    from mjx_grasp import task
+    from mjx_grasp.policy_file import MIN_STD
+
     run_dir, _ = tiny_run
     (norm, policy, value, *_), _ = training.load_params(run_dir)
     ppo = override(training.PPOConfig(), {**TINY_PPO, "init_normaliser_count": 10**12})
@@ -176,12 +183,27 @@ def test_a_fine_tune_s_normaliser_can_start_recounted(tiny_run, tmp_path):
     for started, saved in ((start_policy, policy), (start_value, value)):
         jax.tree_util.tree_map(np.testing.assert_array_equal, started, saved)
 
+    # lr 1e-9: what the fine-tune saves at its end is where it started
+    ppo = override(ppo, {"init_policy_std": 0.3, "fresh_value_network": True,
+                         "learning_rate": 1e-9})
     config = training.RunConfig(task=tiny_config(object_offset=(0.0, 0.1)).task, ppo=ppo)
     training.train(tmp_path / "ft", config, init_from=run_dir, show_progress=False)
-    (after, *_), _ = training.load_params(tmp_path / "ft")
+    (after, after_policy, after_value, *_), _ = training.load_params(tmp_path / "ft")
     assert 10**12 < _observations_counted(after) < 10**12 + 10**4  # its own observations added
     # The cube moved 10 cm, yet no mean moved by more than 1e-6.
     np.testing.assert_allclose(after.mean, norm.mean, atol=1e-6)
+    n = task.ACTION_SIZE
+    last, saved_last = after_policy["params"]["hidden_2"], policy["params"]["hidden_2"]
+    np.testing.assert_allclose(last["kernel"][:, :n], saved_last["kernel"][:, :n], atol=1e-5)
+    np.testing.assert_allclose(last["bias"][:n], saved_last["bias"][:n], atol=1e-5)
+    np.testing.assert_allclose(np.logaddexp(np.asarray(last["bias"][n:]), 0.0) + MIN_STD, 0.3,
+                               rtol=1e-4)
+    assert np.all(np.abs(np.asarray(last["kernel"][:, n:])) < 1e-5)
+    # the same shapes, other weights: the value network was not restored
+    leaves = zip(jax.tree_util.tree_leaves(after_value), jax.tree_util.tree_leaves(value))
+    assert all(a.shape == b.shape for a, b in leaves)
+    assert not np.allclose(after_value["params"]["hidden_0"]["kernel"],
+                           value["params"]["hidden_0"]["kernel"], atol=1e-3)
 
 
 def test_fine_tune_from_a_policy_file_starts_from_its_network_and_normaliser(tmp_path):
@@ -377,7 +399,8 @@ def _cli(*args, cwd=ROOT):
     (["--task.reward.nope", "1"], "unrecognized arguments"),
     (["--eval_action_rule", "median"], "eval_action_rule must be tanh_mean or squashed_mean"),
     (["--learning_rate_schedule", "cosine"], "learning_rate_schedule must be none or adaptive_kl"),
-    (["--init_policy_std", "0.3"], "needs --init-from FILE.npz"),
+    (["--init_policy_std", "0.3"], "policy's std starts: it needs --init-from"),
+    (["--fresh_value_network", "true"], "value network starts: it needs --init-from"),
     (["--init_normaliser_count", "5"], "needs --init-from"),
     (["--init_normaliser_count", "0"], "init_normaliser_count must be in [1, 2**63)"),
     (["--obs_std_floor", "-0.1"], "obs_std_floor must be 0 or more"),
