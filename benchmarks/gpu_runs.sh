@@ -18,7 +18,12 @@
 #               KL of 35 per minibatch, 0.3 by 0.08), and INIT_COUNT (default 10**12), what its
 #               normaliser statistics count as: kept, since in the ninth session's GPU run
 #               (1M) their drift alone cost 9 of the 42 grid starts the file passed (README).
-#               With a checkpoint, INIT_COUNT (if set) recounts its normaliser the same way.
+#               With a checkpoint, INIT_COUNT (if set) recounts its normaliser the same way, and
+#               EXTRA="--fresh_value_network true --vf_loss_coefficient 0" starts its value network
+#               afresh and never trains it: on CPU (twenty-third session, README, Status) the
+#               fine-tunes from g99_y10 with its value network fell from 81-88% to 0-3% within
+#               0.3M steps; with a fresh one that never learnt they held 81-97% for 0.75M (seed 0)
+#               and 0.97M (seed 1) steps.
 #   nominal_ft: only when named in RUNS; the nominal task (the paper's fixed start) fine-tuned from
 #               INIT with the same settings
 # The others with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
