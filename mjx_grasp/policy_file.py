@@ -183,21 +183,29 @@ def with_constant_std(kernels, biases, std: float) -> tuple[list[np.ndarray], li
     return kernels, biases
 
 
+def brax_layers(policy) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """(kernels, biases), first layer first, as float32 arrays, of Brax policy params
+    {"params": {"hidden_0": {"kernel", "bias"}, "hidden_1": ...}}."""
+    layers = policy["params"]
+    names = sorted(layers, key=lambda n: int(n.rsplit("_", 1)[-1]))  # hidden_0, hidden_1, ...
+    return ([np.asarray(layers[n]["kernel"], dtype=np.float32) for n in names],
+            [np.asarray(layers[n]["bias"], dtype=np.float32) for n in names])
+
+
 def policy_arrays(params, obs_std_floor: float = 0.0) -> dict[str, Any]:
     """The arrays of a Brax PPO (normaliser, policy, value) params tuple, by policy-file name.
     obs_std_floor: the least std the network was trained with (PPOConfig.obs_std_floor)."""
     normalizer, policy = params[0], params[1]
-    layers = policy["params"]
-    names = sorted(layers, key=lambda n: int(n.rsplit("_", 1)[-1]))  # hidden_0, hidden_1, ...
+    kernels, biases = brax_layers(policy)
     out = {
         "obs_mean": np.asarray(normalizer.mean, dtype=np.float32),
         "obs_std": np.maximum(np.asarray(normalizer.std, dtype=np.float32),
                               np.float32(obs_std_floor)),
-        "layer_count": np.int64(len(names)),
+        "layer_count": np.int64(len(kernels)),
     }
-    for i, name in enumerate(names):
-        out[f"kernel_{i}"] = np.asarray(layers[name]["kernel"], dtype=np.float32)
-        out[f"bias_{i}"] = np.asarray(layers[name]["bias"], dtype=np.float32)
+    for i, (kernel, bias) in enumerate(zip(kernels, biases)):
+        out[f"kernel_{i}"] = kernel
+        out[f"bias_{i}"] = bias
     return out
 
 

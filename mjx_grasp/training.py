@@ -297,23 +297,19 @@ def checkpoint_params(path: str | Path, ppo: "PPOConfig"):
     if ppo.init_normaliser_count is not None:
         normaliser = normaliser_counted_as(normaliser, ppo.init_normaliser_count)
     if ppo.init_policy_std is not None:
-        policy = policy_with_constant_std(policy, ppo.init_policy_std)
+        from mjx_grasp.policy_file import brax_layers, with_constant_std
+
+        policy = brax_policy(*with_constant_std(*brax_layers(policy), ppo.init_policy_std))
     return normaliser, policy, value
 
 
-def policy_with_constant_std(policy, std: float):
-    """Brax policy params {"params": {"hidden_i": {kernel, bias}}} whose Gaussian std is `std`
-    for every action (policy_file.with_constant_std)."""
+def brax_policy(kernels, biases) -> dict[str, Any]:
+    """Brax policy params {"params": {"hidden_i": {kernel, bias}}} from the layers, first layer
+    first (policy_file.brax_layers' inverse)."""
     import jax.numpy as jnp
 
-    from mjx_grasp.policy_file import with_constant_std
-
-    layers = policy["params"]
-    names = sorted(layers, key=lambda n: int(n.rsplit("_", 1)[-1]))
-    kernels, biases = with_constant_std([layers[n]["kernel"] for n in names],
-                                        [layers[n]["bias"] for n in names], std)
-    return {"params": {n: {"kernel": jnp.asarray(k), "bias": jnp.asarray(b)}
-                       for n, k, b in zip(names, kernels, biases)}}
+    return {"params": {f"hidden_{i}": {"kernel": jnp.asarray(k), "bias": jnp.asarray(b)}
+                       for i, (k, b) in enumerate(zip(kernels, biases))}}
 
 
 def policy_file_params(path: str | Path, ppo: "PPOConfig"):
@@ -342,9 +338,7 @@ def policy_file_params(path: str | Path, ppo: "PPOConfig"):
     kernels, biases = policy.kernels, policy.biases
     if ppo.init_policy_std is not None:
         kernels, biases = with_constant_std(kernels, biases, ppo.init_policy_std)
-    layers = {f"hidden_{i}": {"kernel": jnp.asarray(k), "bias": jnp.asarray(b)}
-              for i, (k, b) in enumerate(zip(kernels, biases))}
-    return state, {"params": layers}
+    return state, brax_policy(kernels, biases)
 
 
 def leg_summary(run_dir: str | Path, step: int) -> dict[str, Any] | None:
