@@ -341,14 +341,23 @@ def policy_file_params(path: str | Path, ppo: "PPOConfig"):
     return state, brax_policy(kernels, biases)
 
 
+LEG_SUMMARY_PREFIX = "summary-from-"
+
+
+def leg_summary_name(start_step: int | None) -> str:
+    """The summary file of a run leg: of the run's first (None), or of the one resumed at
+    start_step."""
+    return "summary.json" if start_step is None else f"{LEG_SUMMARY_PREFIX}{start_step}.json"
+
+
 def leg_summary(run_dir: str | Path, step: int) -> dict[str, Any] | None:
     """The summary of the leg of run_dir that saved checkpoint `step`, or None: summary.json for
     the run's first leg, summary-from-N.json for the leg resumed at N. A leg saves only after its
     start, so checkpoint N itself is the leg before's."""
     run_dir = Path(run_dir)
-    legs = {0: run_dir / "summary.json"}
-    for path in run_dir.glob("summary-from-*.json"):
-        start = path.stem.removeprefix("summary-from-")
+    legs = {0: run_dir / leg_summary_name(None)}
+    for path in run_dir.glob(f"{LEG_SUMMARY_PREFIX}*.json"):
+        start = path.stem.removeprefix(LEG_SUMMARY_PREFIX)
         if start.isdigit():
             legs[int(start)] = path
     starts = [start for start, path in legs.items() if start < step and path.is_file()]
@@ -903,14 +912,14 @@ def train(
     best = best_checkpoint(run_dir) if lead else None
     if best is not None:  # over all of the run's checkpoints, an earlier leg's included
         summary["best_eval"] = {"step": best[0], "success": best[1], "checkpoint": str(best[2])}
-    name = "summary.json" if not resume else f"summary-from-{start_step}.json"
-    (run_dir / name).write_text(json.dumps(summary, indent=2))
+    summary_path = run_dir / leg_summary_name(start_step if resume else None)
+    summary_path.write_text(json.dumps(summary, indent=2))
     if interrupted:
         raise KeyboardInterrupt
     if lead and ppo.cpu_replay_episodes and state["last_ckpt"] is not None:
         summary["cpu_replay"] = replay_in_cpu_mujoco(run_dir, task_cfg, ppo.cpu_replay_episodes,
                                                      ppo.seed)
-        (run_dir / name).write_text(json.dumps(summary, indent=2))
+        summary_path.write_text(json.dumps(summary, indent=2))
     return TrainResult(run_dir, state["last_step"], state["last_ckpt"], summary, params, make_policy)
 
 
