@@ -1,5 +1,6 @@
 """One Table I episode of a policy file in C MuJoCo and in MJX, side by side: the object's tilt and
-height and the finger openings every N steps, to find where the two simulators part.
+height, the finger openings, the gripper command and the grip site's height above the object's
+centre every N steps, to find where the two simulators part.
 
   XLA_FLAGS=--xla_cpu_use_fusion_emitters=false PYTHONPATH=. python benchmarks/object_tilt.py \\
       policy.npz --object cylinder [--every 20] [--from-step 360] [--split-pads]
@@ -61,10 +62,13 @@ def cpu_rows(policy: NumpyPolicy, config, steps: int, split: bool) -> list[tuple
     adr = twin.ids.object_qpos_adr
     rows = []
     for _ in range(steps):
-        result = twin.step(policy(obs))
+        action = policy(obs)
+        result = twin.step(action)
         obs = result.obs
         q = twin.data.qpos
-        rows.append((tilt_degrees(q[adr + 3:adr + 7]), float(q[adr + 2]), float(q[7]), result.success))
+        above = float(twin.rules.grip_pos(twin.data)[2] - q[adr + 2])
+        rows.append((tilt_degrees(q[adr + 3:adr + 7]), float(q[adr + 2]), float(q[7]),
+                     float(action[7]), above, result.success))
     return rows
 
 
@@ -83,15 +87,16 @@ def mjx_rows(policy: NumpyPolicy, config, steps: int) -> list[tuple]:
     adr = twin.ids.object_qpos_adr
 
     def body(s, _):
-        s = env.step(s, policy(s.obs, jp))
+        action = policy(s.obs, jp)
+        s = env.step(s, action)
         q = s.pipeline_state.qpos
-        return s, (q[adr + 3:adr + 7], q[adr + 2], q[7], s.metrics["success"])
+        above = env.rules.grip_pos(s.pipeline_state)[2] - q[adr + 2]
+        return s, (q[adr + 3:adr + 7], q[adr + 2], q[7], action[7], above, s.metrics["success"])
 
-    _, (quat, z, finger, success) = jax.jit(
-        lambda s: jax.lax.scan(body, s, None, length=steps))(state)
-    quat, z, finger, success = (np.asarray(a) for a in (quat, z, finger, success))
-    return [(tilt_degrees(quat[t]), float(z[t]), float(finger[t]), bool(success[t] > 0.5))
-            for t in range(steps)]
+    _, records = jax.jit(lambda s: jax.lax.scan(body, s, None, length=steps))(state)
+    quat, z, finger, grip_action, above, success = (np.asarray(a) for a in records)
+    return [(tilt_degrees(quat[t]), float(z[t]), float(finger[t]), float(grip_action[t]),
+             float(above[t]), bool(success[t] > 0.5)) for t in range(steps)]
 
 
 def main() -> None:
@@ -109,14 +114,16 @@ def main() -> None:
     steps = config.episode_length
     cpu = cpu_rows(policy, config, steps, args.split_pads)
     mjx = mjx_rows(policy, config, steps)
-    print("| step | tilt C MuJoCo (deg) | tilt MJX | object z C MuJoCo (m) | MJX | finger C MuJoCo (m) "
-          "| MJX | success C MuJoCo | MJX |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    columns = ("tilt (deg)", "object z (m)", "finger (m)", "gripper command", "grip above object (m)",
+               "success")
+    print("| step | " + " | ".join(f"{c} C MuJoCo | MJX" for c in columns) + " |")
+    print("|---" * (1 + 2 * len(columns)) + "|")
+    formats = ("{:.1f}", "{:.4f}", "{:.4f}", "{:.2f}", "{:.4f}", "{:.0f}")
     for t in range(args.from_step, steps, args.every):
-        (ct, cz, cf, cs), (mt, mz, mf, ms) = cpu[t], mjx[t]
-        print(f"| {t} | {ct:.1f} | {mt:.1f} | {cz:.4f} | {mz:.4f} | {cf:.4f} | {mf:.4f} | "
-              f"{int(cs)} | {int(ms)} |")
-    print(f"at the last step: success C MuJoCo {cpu[-1][3]}, MJX {mjx[-1][3]}")
+        cells = [f"{f.format(float(a))} | {f.format(float(b))}"
+                 for f, a, b in zip(formats, cpu[t], mjx[t])]
+        print(f"| {t} | " + " | ".join(cells) + " |")
+    print(f"at the last step: success C MuJoCo {cpu[-1][-1]}, MJX {mjx[-1][-1]}")
 
 
 if __name__ == "__main__":

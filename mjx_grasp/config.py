@@ -44,6 +44,10 @@ class RewardConfig:
     # a ramp up to the success height. The paper's reward has nothing between holding the object
     # (0.5) and holding it 10 cm up (2): off (0) by default, as written.
     lift: float = 0.0
+    # Not in the paper: while grasped in the lifting phase, -tilt * (the object's tilt, rad: the
+    # angle of its z axis from the vertical; every object here starts upright), to favour grasps
+    # that hold the object as it was: off (0) by default, as written.
+    tilt: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

@@ -37,7 +37,7 @@ OBSERVATION_SIZE = sum(n for _, n in OBSERVATION_LAYOUT)
 ACTION_SIZE = 8  # 7 joint velocities, 1 gripper (negative opens)
 #: The policy action that means "stand still, gripper open": the start of the first interpolation.
 REST_ACTION = np.array([0.0] * 7 + [-1.0])
-REWARD_TERMS = ("dist", "vel", "grip", "grasp", "lift", "success")
+REWARD_TERMS = ("dist", "vel", "grip", "grasp", "lift", "tilt", "success")
 
 
 def observation_slices() -> dict[str, slice]:
@@ -152,6 +152,11 @@ class TaskRules:
     def object_pos(self, data, xp):
         return data.xpos[self.object_body(data, xp)]
 
+    def object_tilt(self, data, xp):
+        """The angle (rad) between the object's z axis and the world's."""
+        _, x, y, _ = (data.xquat[self.object_body(data, xp)][i] for i in range(4))
+        return xp.arccos(xp.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
+
     def grip_velocity(self, data, xp):
         """(6,) grip site velocity, linear then angular, world frame."""
         sd = data.sensordata
@@ -199,6 +204,7 @@ class TaskRules:
         start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
         rise = self.object_pos(data, xp)[2] - start_z
         lifted = rise > r.lift_height
+        tilt = self.object_tilt(data, xp)
         terms = {
             "dist": xp.where(lifting, r.lift_dist, r.reach_dist) * r_dist,
             "vel": xp.where(lifting, r.lift_vel, r.reach_vel) * r_vel,
@@ -208,6 +214,7 @@ class TaskRules:
             "grasp": xp.where(lifting & grasped, r.grasp, 0.0),
             "lift": xp.where(lifting & grasped,
                              r.lift * xp.clip(rise / r.lift_height, 0.0, 1.0), 0.0),
+            "tilt": xp.where(lifting & grasped, -r.tilt * tilt, 0.0),
             "success": xp.where(lifting & lifted, r.success, 0.0),
         }
         flags = {"lifting": lifting, "grasped": grasped, "lifted": lifted}

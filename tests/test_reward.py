@@ -114,6 +114,35 @@ def test_lift_ramp_is_off_as_written_and_rises_to_the_success_height_when_on():
     assert terms["lift"] == 0.0
 
 
+def test_tilt_penalty_is_off_as_written_and_costs_the_tilt_in_radians_while_grasped():
+    """reward.tilt (not in the paper, 0 by default): -tilt * (angle of the object's z axis from the
+    vertical) while grasped in the lifting phase."""
+    twin = replay.CpuTwin(overrides={"reward.tilt": 2.0})
+
+    def tipped(fingers, degrees, twin=twin):
+        data = _state(twin, [0, 0, 0], fingers=fingers, start_z=0.48688)
+        # about y, the axis from pad to pad: the cube's faces stay against both pads
+        half = np.radians(degrees) / 2
+        qpos = np.array(data.qpos)
+        qpos[twin.ids.object_qpos_adr + 3 : twin.ids.object_qpos_adr + 7] = (
+            np.cos(half), 0.0, np.sin(half), 0.0)
+        userdata = np.array(data.userdata)
+        twin.set_state(qpos, userdata=userdata)
+        return twin.data
+
+    _, terms, flags = _reward(twin, tipped(0.029, 10.0), 1.0)
+    assert flags["grasped"] and flags["lifting"]
+    assert terms["tilt"] == pytest.approx(-2.0 * np.radians(10.0), abs=1e-5)  # -0.3490659
+    _, terms, _ = _reward(twin, tipped(0.029, 0.0), 1.0)
+    assert terms["tilt"] == pytest.approx(0.0, abs=1e-5)  # upright: nothing to pay
+    _, terms, flags = _reward(twin, tipped(0.04, 10.0), 1.0)
+    assert not flags["grasped"] and terms["tilt"] == 0.0  # not held: the object's own affair
+    # As written: the term is there (logged) and always 0.
+    as_written = replay.CpuTwin()
+    _, terms, flags = _reward(as_written, tipped(0.029, 10.0, as_written), 1.0)
+    assert flags["grasped"] and terms["tilt"] == 0.0
+
+
 def test_a_grasp_keeps_the_lifting_phase_only_when_asked(twin):
     """reward.grasp_keeps_lifting (not in the paper, off by default): as written, a cube held 3 cm
     below the grip site (d > 2.5 cm) is back in the reaching phase, whose r_grip pays for opening."""

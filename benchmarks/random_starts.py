@@ -1,0 +1,74 @@
+"""Success of policy files over N random starts of a task, in batched MJX: the measure a training
+run's evaluation takes (deterministic actions, success at the episode's last step), with more
+starts than a CPU run can afford in training, and per object.
+
+  XLA_FLAGS=--xla_cpu_use_fusion_emitters=false PYTHONPATH=. python benchmarks/random_starts.py \\
+      FILE.npz [FILE.npz ...] [--starts 512] [--seed 0] [--task FILE.npz]
+
+The task is the first file's own (its saved task config: object ranges, joint noise, objects), or
+that of --task's file; every policy file is run on the same N starts. One JSON line a file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from mjx_grasp import NumpyPolicy, scene
+from mjx_grasp.config import default_config, override
+
+
+def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, seed: int):
+    """Per policy: (success at the last step, object index) arrays over the same `starts` starts."""
+    import jax
+    import jax.numpy as jp
+
+    from mjx_grasp.env import PandaLift
+
+    env = PandaLift(task_config)
+    keys = jax.random.split(jax.random.PRNGKey(seed), starts)
+    out = []
+    for policy in policies:
+        def rollout(keys, policy=policy):
+            state = jax.vmap(env.reset)(keys)
+
+            def body(carry, _):
+                s, done, ok = carry
+                s = jax.vmap(env.step)(s, policy(s.obs, jp))
+                ok = jp.where(done == 0, s.metrics["success"], ok)  # kept from an episode's end
+                return (s, jp.maximum(done, s.done), ok), None
+
+            zeros = jp.zeros(starts)
+            (s, _, ok), _ = jax.lax.scan(body, (state, zeros, zeros), None,
+                                         length=env.config.episode_length)
+            return ok, s.pipeline_state.userdata[:, scene.USERDATA_OBJECT_INDEX]
+
+        ok, index = jax.jit(rollout)(keys)
+        out.append((np.asarray(ok) > 0.5, np.asarray(index).astype(int)))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("policies", nargs="+", help="policy .npz files")
+    parser.add_argument("--starts", type=int, default=512)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--task", help="a policy file whose task to run (default: the first's)")
+    args = parser.parse_args()
+    policies = [NumpyPolicy.load(p) for p in args.policies]
+    task_file = NumpyPolicy.load(args.task) if args.task else policies[0]
+    task_config = override(default_config(), task_file.metadata.get("task_config") or {})
+    objects = task_config.objects or (task_config.object,)
+    for path, (ok, index) in zip(args.policies, success_over_starts(policies, task_config,
+                                                                    args.starts, args.seed)):
+        per_object = {name: f"{int(ok[index == k].sum())}/{int((index == k).sum())}"
+                      for k, name in enumerate(objects)}
+        print(json.dumps({"policy": path, "task": args.task or args.policies[0],
+                          "starts": args.starts, "seed": args.seed,
+                          "success_rate": float(ok.mean()), "per_object": per_object}))
+
+
+if __name__ == "__main__":
+    main()
