@@ -19,16 +19,15 @@ import argparse
 import mujoco
 import numpy as np
 
-from mjx_grasp import NumpyPolicy
-from mjx_grasp.evaluation import TABLE_I, case_config
+from mjx_grasp import NumpyPolicy, task
+from mjx_grasp.evaluation import TABLE_I, case_config, mjx_states_at
 from mjx_grasp.replay import CpuTwin
 
 PAD_GEOMS = ("left_pad", "right_pad")
 
 
-def tilt_degrees(quat: np.ndarray) -> float:
-    w, x, y, z = quat
-    return float(np.degrees(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))))
+def tilt_degrees(quat) -> float:
+    return float(np.degrees(task.tilt(np.asarray(quat), np)))
 
 
 def split_pads(model: mujoco.MjModel) -> None:
@@ -54,11 +53,9 @@ def split_pads(model: mujoco.MjModel) -> None:
             model.geom_aabb[geom] = [0, 0, 0, radius, radius, radius + 0.5 * half]
 
 
-def cpu_rows(policy: NumpyPolicy, config, steps: int, split: bool) -> list[tuple]:
-    twin = CpuTwin(config)
-    if split:
-        split_pads(twin.model)
-    obs = twin.reset(np.random.default_rng(0))
+def cpu_rows(policy: NumpyPolicy, twin: CpuTwin, steps: int) -> list[tuple]:
+    """The episode from the twin's current state."""
+    obs = twin.observation()
     adr = twin.ids.object_qpos_adr
     rows = []
     for _ in range(steps):
@@ -72,19 +69,15 @@ def cpu_rows(policy: NumpyPolicy, config, steps: int, split: bool) -> list[tuple
     return rows
 
 
-def mjx_rows(policy: NumpyPolicy, config, steps: int) -> list[tuple]:
+def mjx_rows(policy: NumpyPolicy, config, start_qpos: np.ndarray, adr: int, steps: int) -> list[tuple]:
+    """The episode in MJX from rest at start_qpos; adr: the object's qpos address."""
     import jax
     import jax.numpy as jp
 
     from mjx_grasp.env import PandaLift
 
     env = PandaLift(config)
-    twin = CpuTwin(config)
-    twin.reset(np.random.default_rng(0))
-    data = env.reset_data(jp.asarray(np.array(twin.data.qpos, dtype=np.float32)))
-    state = env.reset(jax.random.PRNGKey(0))
-    state = state.replace(pipeline_state=data, obs=env.rules.observation(data, jp))
-    adr = twin.ids.object_qpos_adr
+    state = jax.tree.map(lambda a: a[0], mjx_states_at(env, jp.asarray(start_qpos[None])))
 
     def body(s, _):
         action = policy(s.obs, jp)
@@ -112,8 +105,13 @@ def main() -> None:
     case = next(c for c in TABLE_I if c.object == args.object)
     config = case_config(policy, case)
     steps = config.episode_length
-    cpu = cpu_rows(policy, config, steps, args.split_pads)
-    mjx = mjx_rows(policy, config, steps)
+    twin = CpuTwin(config)
+    if args.split_pads:
+        split_pads(twin.model)
+    twin.reset(np.random.default_rng(0))
+    start_qpos = np.array(twin.data.qpos, dtype=np.float32)
+    mjx = mjx_rows(policy, config, start_qpos, twin.ids.object_qpos_adr, steps)
+    cpu = cpu_rows(policy, twin, steps)
     columns = ("tilt (deg)", "object z (m)", "finger (m)", "gripper command", "grip above object (m)",
                "success")
     print("| step | " + " | ".join(f"{c} C MuJoCo | MJX" for c in columns) + " |")

@@ -18,6 +18,7 @@ import numpy as np
 
 from mjx_grasp import NumpyPolicy, scene
 from mjx_grasp.config import default_config, override
+from mjx_grasp.evaluation import mjx_episode_outcomes
 
 
 def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, seed: int):
@@ -28,25 +29,13 @@ def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, s
     from mjx_grasp.env import PandaLift
 
     env = PandaLift(task_config)
-    keys = jax.random.split(jax.random.PRNGKey(seed), starts)
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), starts))
+    index = np.asarray(state.pipeline_state.userdata[:, scene.USERDATA_OBJECT_INDEX]).astype(int)
     out = []
     for policy in policies:
-        def rollout(keys, policy=policy):
-            state = jax.vmap(env.reset)(keys)
-
-            def body(carry, _):
-                s, done, ok = carry
-                s = jax.vmap(env.step)(s, policy(s.obs, jp))
-                ok = jp.where(done == 0, s.metrics["success"], ok)  # kept from an episode's end
-                return (s, jp.maximum(done, s.done), ok), None
-
-            zeros = jp.zeros(starts)
-            (s, _, ok), _ = jax.lax.scan(body, (state, zeros, zeros), None,
-                                         length=env.config.episode_length)
-            return ok, s.pipeline_state.userdata[:, scene.USERDATA_OBJECT_INDEX]
-
-        ok, index = jax.jit(rollout)(keys)
-        out.append((np.asarray(ok) > 0.5, np.asarray(index).astype(int)))
+        ok, _, _ = jax.jit(lambda s, policy=policy: mjx_episode_outcomes(
+            env, s, lambda obs: policy(obs, jp)))(state)
+        out.append((np.asarray(ok) > 0.5, index))
     return out
 
 

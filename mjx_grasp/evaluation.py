@@ -106,6 +106,49 @@ def summarize(trials: Sequence[Trial]) -> dict[str, Any]:
 
 # ---- the same cases in batched MJX ------------------------------------------------------------------
 
+def mjx_states_at(env, qpos):
+    """Batched env states resting at the start positions qpos (B, nq), as the CPU twin's
+    set_state puts them, object 0 of the scene in play."""
+    import jax
+    import jax.numpy as jp
+
+    data = jax.vmap(env.reset_data)(qpos)
+    state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), qpos.shape[0]))
+    return state.replace(pipeline_state=data,
+                         obs=jax.vmap(lambda d: env.rules.observation(d, jp))(data))
+
+
+def mjx_episode_outcomes(env, state, act: Callable):
+    """Every episode of the batch `state` played out under `act` (batched obs -> actions) for
+    the episode length; per episode, as it was at its last step (an early end included):
+    (success 0/1, highest object rise above its start in m, grip-to-object distance in m)."""
+    import jax
+    import jax.numpy as jp
+
+    rules = env.rules
+    start_z = state.pipeline_state.userdata[:, scene.USERDATA_OBJECT_START_Z]
+
+    def measure(d):
+        obj = rules.object_pos(d, jp)
+        return obj[2], jp.linalg.norm(rules.grip_pos(d) - obj)
+
+    def body(carry, _):
+        s, done, ok, lift, dist = carry
+        s = jax.vmap(env.step)(s, act(s.obs))
+        z, d = jax.vmap(measure)(s.pipeline_state)
+        # once an episode is done, its record stays as it was at its last step
+        live = done == 0
+        ok = jp.where(live, s.metrics["success"], ok)
+        lift = jp.where(live, jp.maximum(lift, z - start_z), lift)
+        dist = jp.where(live, d, dist)
+        return (s, jp.maximum(done, s.done), ok, lift, dist), None
+
+    zeros = jp.zeros(start_z.shape[0])
+    (_, _, ok, lift, dist), _ = jax.lax.scan(body, (state, zeros, zeros, zeros, zeros), None,
+                                             length=env.config.episode_length)
+    return ok, lift, dist
+
+
 def mjx_trials(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0) -> list[dict[str, np.ndarray]]:
     """Each case's trials replayed in MJX: the same start states (drawn by the CPU twin's code with
     the same seeds), the same policy, all trials of a case in one batch. One compiled program per
@@ -126,37 +169,8 @@ def mjx_trials(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0) -> lis
         key = (config.object, config.object_xml)
         if key not in envs:
             env = PandaLift(override(config, {"joint_noise": 0.0, "object_offset": (0.0, 0.0)}))
-
-            def rollout(qpos, env=env):
-                rules = env.rules
-                data = jax.vmap(env.reset_data)(qpos)
-                state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), qpos.shape[0]))
-                state = state.replace(pipeline_state=data,
-                                      obs=jax.vmap(lambda d: rules.observation(d, jp))(data))
-                start_z = data.userdata[:, scene.USERDATA_OBJECT_START_Z]
-
-                def measure(d):
-                    obj = rules.object_pos(d, jp)
-                    return obj[2], jp.linalg.norm(rules.grip_pos(d) - obj)
-
-                def body(carry, _):
-                    s, done, ok, lift, dist = carry
-                    s = jax.vmap(env.step)(s, act(s.obs))
-                    z, d = jax.vmap(measure)(s.pipeline_state)
-                    # once an episode is done, its record stays as it was at its last step
-                    live = done == 0
-                    ok = jp.where(live, s.metrics["success"], ok)
-                    lift = jp.where(live, jp.maximum(lift, z - start_z), lift)
-                    dist = jp.where(live, d, dist)
-                    return (s, jp.maximum(done, s.done), ok, lift, dist), None
-
-                zeros = jp.zeros(qpos.shape[0])
-                carry = (state, zeros, zeros, zeros, zeros)
-                (_, _, ok, lift, dist), _ = jax.lax.scan(body, carry, None,
-                                                         length=env.config.episode_length)
-                return ok, lift, dist
-
-            envs[key] = jax.jit(rollout)
+            envs[key] = jax.jit(
+                lambda qpos, env=env: mjx_episode_outcomes(env, mjx_states_at(env, qpos), act))
         twin = CpuTwin(config)
         starts = []
         for i in range(case.trials):

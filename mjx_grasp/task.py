@@ -154,8 +154,7 @@ class TaskRules:
 
     def object_tilt(self, data, xp):
         """The angle (rad) between the object's z axis and the world's."""
-        _, x, y, _ = (data.xquat[self.object_body(data, xp)][i] for i in range(4))
-        return xp.arccos(xp.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
+        return tilt(data.xquat[self.object_body(data, xp)], xp)
 
     def grip_velocity(self, data, xp):
         """(6,) grip site velocity, linear then angular, world frame."""
@@ -204,7 +203,6 @@ class TaskRules:
         start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
         rise = self.object_pos(data, xp)[2] - start_z
         lifted = rise > r.lift_height
-        tilt = self.object_tilt(data, xp)
         terms = {
             "dist": xp.where(lifting, r.lift_dist, r.reach_dist) * r_dist,
             "vel": xp.where(lifting, r.lift_vel, r.reach_vel) * r_vel,
@@ -214,7 +212,7 @@ class TaskRules:
             "grasp": xp.where(lifting & grasped, r.grasp, 0.0),
             "lift": xp.where(lifting & grasped,
                              r.lift * xp.clip(rise / r.lift_height, 0.0, 1.0), 0.0),
-            "tilt": xp.where(lifting & grasped, -r.tilt * tilt, 0.0),
+            "tilt": xp.where(lifting & grasped, -r.tilt * self.object_tilt(data, xp), 0.0),
             "success": xp.where(lifting & lifted, r.success, 0.0),
         }
         flags = {"lifting": lifting, "grasped": grasped, "lifted": lifted}
@@ -249,6 +247,13 @@ def build(config: TaskConfig | None = None, overrides=None):
     model = scene.load_model(config.object, config.object_xml, config.sim_dt, config.objects)
     ids = scene.SceneIds.from_model(model)
     return config, model, ids, TaskRules(config, ids)
+
+
+def tilt(quat, xp):
+    """The angle (rad) between the world's z axis and that of a frame of orientation quat
+    (w, x, y, z): its rotated z axis has z component 1 - 2 (x^2 + y^2)."""
+    x, y = quat[1], quat[2]
+    return xp.arccos(xp.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
 
 
 def quat_mul(a, b, xp):
