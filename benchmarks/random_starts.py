@@ -22,7 +22,11 @@ from mjx_grasp.evaluation import mjx_episode_outcomes
 
 
 def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, seed: int):
-    """Per policy: (success at the last step, object index) arrays over the same `starts` starts."""
+    """Per policy: (success at the last step, object index) arrays over the same `starts` starts.
+    The weights go into one jitted rollout as arguments, so files of one network shape and action
+    rule compile once (as constants, each file compiled its own 600-step program)."""
+    import copy
+
     import jax
     import jax.numpy as jp
 
@@ -31,11 +35,18 @@ def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, s
     env = PandaLift(task_config)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), starts))
     index = np.asarray(state.pipeline_state.userdata[:, scene.USERDATA_OBJECT_INDEX]).astype(int)
+    rollouts = {}  # by what the arrays do not carry: activation, action rule, observation clip
     out = []
     for policy in policies:
-        ok, _, _ = jax.jit(lambda s, policy=policy: mjx_episode_outcomes(
-            env, s, lambda obs: policy(obs, jp)))(state)
-        out.append((np.asarray(ok) > 0.5, index))
+        static = (policy.activation, policy.action_rule, policy.obs_clip)
+        if static not in rollouts:
+            def rollout(arrays, s, template=policy):
+                traced = copy.copy(template)  # the same rules, the weights as traced arrays
+                traced.obs_mean, traced.obs_std, traced.kernels, traced.biases = arrays
+                return mjx_episode_outcomes(env, s, lambda obs: traced(obs, jp))[0]
+            rollouts[static] = jax.jit(rollout)
+        arrays = (policy.obs_mean, policy.obs_std, policy.kernels, policy.biases)
+        out.append((np.asarray(rollouts[static](arrays, state)) > 0.5, index))
     return out
 
 
