@@ -3,7 +3,7 @@ run's evaluation takes (deterministic actions, success at the episode's last ste
 starts than a CPU run can afford in training, and per object.
 
   XLA_FLAGS=--xla_cpu_use_fusion_emitters=false PYTHONPATH=. python benchmarks/random_starts.py \\
-      FILE.npz [FILE.npz ...] [--starts 512] [--seed 0] [--task FILE.npz]
+      FILE.npz [FILE.npz ...] [--starts 512] [--seed 0] [--task FILE.npz] [--failures]
 
 The task is the first file's own (its saved task config: object ranges, joint noise, objects), or
 that of --task's file; every policy file is run on the same N starts. One JSON line a file.
@@ -22,8 +22,9 @@ from mjx_grasp.evaluation import mjx_episode_outcomes
 
 
 def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, seed: int):
-    """Per policy: (success at the last step, object index) arrays over the same `starts` starts.
-    The weights go into one jitted rollout as arguments, so files of one network shape and action
+    """Per policy, arrays over the same `starts` starts: "success" (at the last step), "object"
+    (its index in the task's objects), "object_xy" (where it started, m), "max_lift" and
+    "final_grip_to_object" (m, as evaluation.mjx_episode_outcomes gives them). The weights go into one jitted rollout as arguments, so files of one network shape and action
     rule compile once (as constants, each file compiled its own 600-step program)."""
     import copy
 
@@ -35,6 +36,7 @@ def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, s
     env = PandaLift(task_config)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), starts))
     index = np.asarray(state.pipeline_state.userdata[:, scene.USERDATA_OBJECT_INDEX]).astype(int)
+    object_xy = np.asarray(jax.vmap(lambda d: env.rules.object_pos(d, jp))(state.pipeline_state))[:, :2]
     rollouts = {}  # by what the arrays do not carry: activation, action rule, observation clip
     out = []
     for policy in policies:
@@ -43,10 +45,12 @@ def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, s
             def rollout(arrays, s, template=policy):
                 traced = copy.copy(template)  # the same rules, the weights as traced arrays
                 traced.obs_mean, traced.obs_std, traced.kernels, traced.biases = arrays
-                return mjx_episode_outcomes(env, s, lambda obs: traced(obs, jp))[0]
+                return mjx_episode_outcomes(env, s, lambda obs: traced(obs, jp))
             rollouts[static] = jax.jit(rollout)
         arrays = (policy.obs_mean, policy.obs_std, policy.kernels, policy.biases)
-        out.append((np.asarray(rollouts[static](arrays, state)) > 0.5, index))
+        ok, lift, dist = (np.asarray(a) for a in rollouts[static](arrays, state))
+        out.append({"success": ok > 0.5, "object": index, "object_xy": object_xy,
+                    "max_lift": lift, "final_grip_to_object": dist})
     return out
 
 
@@ -56,19 +60,27 @@ def main() -> None:
     parser.add_argument("--starts", type=int, default=512)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--task", help="a policy file whose task to run (default: the first's)")
+    parser.add_argument("--failures", action="store_true",
+                        help="also one JSON line per failed start: object, where it started, how "
+                             "high it rose, how far the grip ended from it")
     args = parser.parse_args()
     policies = [NumpyPolicy.load(p) for p in args.policies]
     task_file = NumpyPolicy.load(args.task) if args.task else policies[0]
     task_config = override(default_config(), task_file.metadata.get("task_config") or {})
     objects = task_config.objects or (task_config.object,)
-    for path, (ok, index) in zip(args.policies, success_over_starts(policies, task_config,
-                                                                    args.starts, args.seed)):
+    results = success_over_starts(policies, task_config, args.starts, args.seed)
+    for path, r in zip(args.policies, results):
+        ok, index = r["success"], r["object"]
         per_object = {name: f"{int(ok[index == k].sum())}/{int((index == k).sum())}"
                       for k, name in enumerate(objects)}
         print(json.dumps({"policy": path, "task": args.task or args.policies[0],
                           "starts": args.starts, "seed": args.seed,
                           "success_rate": float(ok.mean()), "per_object": per_object}))
-
+        for i in np.flatnonzero(~ok) if args.failures else ():
+            print(json.dumps({"failed": path, "start": int(i), "object": objects[index[i]],
+                              "object_xy": [round(float(v), 4) for v in r["object_xy"][i]],
+                              "max_lift": round(float(r["max_lift"][i]), 4),
+                              "final_grip_to_object": round(float(r["final_grip_to_object"][i]), 4)}))
 
 if __name__ == "__main__":
     main()
