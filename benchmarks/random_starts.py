@@ -24,8 +24,9 @@ from mjx_grasp.evaluation import mjx_episode_outcomes
 def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, seed: int):
     """Per policy, arrays over the same `starts` starts: "success" (at the last step), "object"
     (its index in the task's objects), "object_xy" (where it started, m), "max_lift" and
-    "final_grip_to_object" (m, as evaluation.mjx_episode_outcomes gives them). The weights go into one jitted rollout as arguments, so files of one network shape and action
-    rule compile once (as constants, each file compiled its own 600-step program)."""
+    "final_grip_to_object" (m, as evaluation.mjx_episode_outcomes gives them). The weights go
+    into one jitted rollout as arguments, so files of one network shape and action rule compile
+    once (as constants, each file compiled its own 600-step program)."""
     import copy
 
     import jax
@@ -36,7 +37,8 @@ def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, s
     env = PandaLift(task_config)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), starts))
     index = np.asarray(state.pipeline_state.userdata[:, scene.USERDATA_OBJECT_INDEX]).astype(int)
-    object_xy = np.asarray(jax.vmap(lambda d: env.rules.object_pos(d, jp))(state.pipeline_state))[:, :2]
+    start_pos = jax.vmap(lambda d: env.rules.object_pos(d, jp))(state.pipeline_state)
+    object_xy = np.asarray(start_pos)[:, :2]
     rollouts = {}  # by what the arrays do not carry: activation, action rule, observation clip
     out = []
     for policy in policies:
@@ -79,8 +81,9 @@ def main() -> None:
         for i in np.flatnonzero(~ok) if args.failures else ():
             print(json.dumps({"failed": path, "start": int(i), "object": objects[index[i]],
                               "object_xy": [round(float(v), 4) for v in r["object_xy"][i]],
-                              "max_lift": round(float(r["max_lift"][i]), 4),
-                              "final_grip_to_object": round(float(r["final_grip_to_object"][i]), 4)}))
+                              **{key: round(float(r[key][i]), 4)
+                                 for key in ("max_lift", "final_grip_to_object")}}))
+
 
 if __name__ == "__main__":
     main()
