@@ -16,15 +16,16 @@ import json
 
 import numpy as np
 
-from mjx_grasp import NumpyPolicy, scene
+from mjx_grasp import NumpyPolicy
 from mjx_grasp.config import default_config, override
 from mjx_grasp.evaluation import mjx_episode_outcomes
 
 
 def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, seed: int):
-    """Per policy, arrays over the same `starts` starts: "success" (at the last step), "object"
-    (its index in the task's objects), "object_xy" (where it started, m), "max_lift" and
-    "final_grip_to_object" (m, as evaluation.mjx_episode_outcomes gives them). The weights go
+    """The starts, arrays over them: {"object": its index in the task's objects, "object_xy":
+    where it started (m)}; and per policy, arrays over the same starts: {"success" (at the last
+    step), "max_lift", "final_grip_to_object" (m, as evaluation.mjx_episode_outcomes gives
+    them)}. The weights go
     into one jitted rollout as arguments, so files of one network shape and action rule compile
     once (as constants, each file compiled its own 600-step program)."""
     import copy
@@ -36,9 +37,9 @@ def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, s
 
     env = PandaLift(task_config)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), starts))
-    index = np.asarray(state.pipeline_state.userdata[:, scene.USERDATA_OBJECT_INDEX]).astype(int)
-    start_pos = jax.vmap(lambda d: env.rules.object_pos(d, jp))(state.pipeline_state)
-    object_xy = np.asarray(start_pos)[:, :2]
+    index, start_pos = jax.vmap(lambda d: (env.rules.object_index(d, jp),
+                                           env.rules.object_pos(d, jp)))(state.pipeline_state)
+    start = {"object": np.asarray(index), "object_xy": np.asarray(start_pos)[:, :2]}
     rollouts = {}  # by what the arrays do not carry: activation, action rule, observation clip
     out = []
     for policy in policies:
@@ -51,9 +52,8 @@ def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, s
             rollouts[static] = jax.jit(rollout)
         arrays = (policy.obs_mean, policy.obs_std, policy.kernels, policy.biases)
         ok, lift, dist = (np.asarray(a) for a in rollouts[static](arrays, state))
-        out.append({"success": ok > 0.5, "object": index, "object_xy": object_xy,
-                    "max_lift": lift, "final_grip_to_object": dist})
-    return out
+        out.append({"success": ok > 0.5, "max_lift": lift, "final_grip_to_object": dist})
+    return start, out
 
 
 def main() -> None:
@@ -70,9 +70,10 @@ def main() -> None:
     task_file = NumpyPolicy.load(args.task) if args.task else policies[0]
     task_config = override(default_config(), task_file.metadata.get("task_config") or {})
     objects = task_config.objects or (task_config.object,)
-    results = success_over_starts(policies, task_config, args.starts, args.seed)
+    start, results = success_over_starts(policies, task_config, args.starts, args.seed)
+    index = start["object"]
     for path, r in zip(args.policies, results):
-        ok, index = r["success"], r["object"]
+        ok = r["success"]
         per_object = {name: f"{int(ok[index == k].sum())}/{int((index == k).sum())}"
                       for k, name in enumerate(objects)}
         print(json.dumps({"policy": path, "task": args.task or args.policies[0],
@@ -80,7 +81,7 @@ def main() -> None:
                           "success_rate": float(ok.mean()), "per_object": per_object}))
         for i in np.flatnonzero(~ok) if args.failures else ():
             print(json.dumps({"failed": path, "start": int(i), "object": objects[index[i]],
-                              "object_xy": [round(float(v), 4) for v in r["object_xy"][i]],
+                              "object_xy": [round(float(v), 4) for v in start["object_xy"][i]],
                               **{key: round(float(r[key][i]), 4)
                                  for key in ("max_lift", "final_grip_to_object")}}))
 
