@@ -44,6 +44,10 @@ class RewardConfig:
     # a ramp up to the success height. The paper's reward has nothing between holding the object
     # (0.5) and holding it 10 cm up (2): off (0) by default, as written.
     lift: float = 0.0
+    # Not in the paper: the rise at which that ramp tops out; 0 means lift_height. Set above it, the
+    # ramp keeps paying for height past the success height (on CPU, cylinders held near the robot
+    # stopped 8-10 cm up, where a ramp topping out at lift_height gives little reason to go on).
+    lift_ramp_height: float = 0.0
     # Not in the paper: while grasped in the lifting phase, -tilt * (the object's tilt, rad: the
     # angle of its z axis from the vertical; every object here starts upright), to favour grasps
     # that hold the object as it was: off (0) by default, as written.

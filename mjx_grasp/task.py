@@ -203,6 +203,7 @@ class TaskRules:
         start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
         rise = self.object_pos(data, xp)[2] - start_z
         lifted = rise > r.lift_height
+        ramp_height = r.lift_ramp_height if r.lift_ramp_height > 0 else r.lift_height
         terms = {
             "dist": xp.where(lifting, r.lift_dist, r.reach_dist) * r_dist,
             "vel": xp.where(lifting, r.lift_vel, r.reach_vel) * r_vel,
@@ -211,7 +212,7 @@ class TaskRules:
             ),
             "grasp": xp.where(lifting & grasped, r.grasp, 0.0),
             "lift": xp.where(lifting & grasped,
-                             r.lift * xp.clip(rise / r.lift_height, 0.0, 1.0), 0.0),
+                             r.lift * xp.clip(rise / ramp_height, 0.0, 1.0), 0.0),
             "tilt": xp.where(lifting & grasped, -r.tilt * self.object_tilt(data, xp), 0.0),
             "success": xp.where(lifting & lifted, r.success, 0.0),
         }

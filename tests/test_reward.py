@@ -114,6 +114,17 @@ def test_lift_ramp_is_off_as_written_and_rises_to_the_success_height_when_on():
     assert terms["lift"] == 0.0
 
 
+def test_lift_ramp_can_top_out_above_the_success_height():
+    """reward.lift_ramp_height (0: lift_height): the ramp's top; success stays at lift_height."""
+    twin = replay.CpuTwin(overrides={"reward.lift": 2.0, "reward.lift_ramp_height": 0.15})
+    grip_z = 0.48688
+    for rise, ramp, success in ((0.06, 0.8, 0.0), (0.12, 1.6, 2.0), (0.2, 2.0, 2.0)):
+        data = _state(twin, [0, 0, 0], fingers=0.029, start_z=grip_z - rise)
+        _, terms, _ = _reward(twin, data, 1.0)
+        assert terms["lift"] == pytest.approx(ramp, abs=1e-4)
+        assert terms["success"] == pytest.approx(success)
+
+
 def test_tilt_penalty_is_off_as_written_and_costs_the_tilt_in_radians_while_grasped():
     """reward.tilt (not in the paper, 0 by default): -tilt * (angle of the object's z axis from the
     vertical) while grasped in the lifting phase."""
