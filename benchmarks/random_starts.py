@@ -25,9 +25,8 @@ def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, s
     """The starts, arrays over them: {"object": its index in the task's objects, "object_xy":
     where it started (m)}; and per policy, arrays over the same starts: {"success" (at the last
     step), "max_lift", "final_grip_to_object" (m, as evaluation.mjx_episode_outcomes gives
-    them)}. The weights go
-    into one jitted rollout as arguments, so files of one network shape and action rule compile
-    once (as constants, each file compiled its own 600-step program)."""
+    them)}. The weights go into one jitted rollout as arguments, so files of one network shape
+    and action rule compile once (as constants, each file compiled its own 600-step program)."""
     import copy
 
     import jax
