@@ -202,7 +202,7 @@ class TaskRules:
         lifting = (d < r.lift_radius) | (grasped & r.grasp_keeps_lifting)
         start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
         rise = self.object_pos(data, xp)[2] - start_z
-        lifted = rise > r.lift_height
+        lifted = rise >= r.lift_height
         ramp_height = r.lift_ramp_height if r.lift_ramp_height > 0 else r.lift_height
         terms = {
             "dist": xp.where(lifting, r.lift_dist, r.reach_dist) * r_dist,
@@ -226,8 +226,9 @@ class TaskRules:
     def success(self, data, xp):
         """The object is held by both fingers at least lift_height above its start height."""
         left, right = self.finger_contacts(data, xp)
-        start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
-        return left & right & (self.object_pos(data, xp)[2] >= start_z + self.config.reward.lift_height)
+        rise = self.object_pos(data, xp)[2] - data.userdata[scene.USERDATA_OBJECT_START_Z]
+        # the same sum and comparison as reward_terms' "lifted", so the two never disagree
+        return left & right & (rise >= self.config.reward.lift_height)
 
     def terminated(self, data, xp):
         """End early on a non-finite state or when the object has left the table."""

@@ -125,6 +125,26 @@ def test_lift_ramp_can_top_out_above_the_success_height():
         assert terms["success"] == pytest.approx(success)
 
 
+def test_the_success_term_and_the_episode_s_success_agree_at_the_height_boundary():
+    """Held exactly lift_height (10 cm) up counts as a success for the reward and for the episode
+    alike (both compare rise >= lift_height); the next float below counts for neither."""
+    twin = replay.CpuTwin()
+    data = _state(twin, [0, 0, 0], fingers=0.029)
+    z = data.qpos[twin.ids.object_qpos_adr + 2]
+    start_z = z - 0.1
+    while z - start_z < 0.1:  # the start height from which the rise is 0.1 to the last bit
+        start_z = np.nextafter(start_z, -1.0)
+    below = start_z
+    while z - below >= 0.1:
+        below = np.nextafter(below, 1.0)
+    for start, want in ((start_z, True), (below, False)):
+        data.userdata[8] = start
+        _, terms, flags = _reward(twin, data, 1.0)
+        assert flags["grasped"] and flags["lifting"]
+        assert bool(flags["lifted"]) == want == bool(twin.rules.success(data, np))
+        assert terms["success"] == (2.0 if want else 0.0)
+
+
 def test_tilt_penalty_is_off_as_written_and_costs_the_tilt_in_radians_while_grasped():
     """reward.tilt (not in the paper, 0 by default): -tilt * (angle of the object's z axis from the
     vertical) while grasped in the lifting phase."""
