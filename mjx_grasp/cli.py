@@ -390,12 +390,13 @@ def imitate_main(argv: Sequence[str]) -> int:
     imitation_over = {k: v for k, v in values.items() if not k.startswith("task.") and k != "output"}
     if not args.output.endswith(".npz"):
         fail(parser.prog, f"policy file name must end in .npz: {args.output}")
-    from mjx_grasp.config import default_config, override
+    from mjx_grasp.config import check_ranges, default_config, override
 
     if ("object" in task_over or "object_xml" in task_over) and "objects" not in task_over:
         task_over["objects"] = ()  # the one object asked for, instead of the default four
     try:
         task_config = override(default_config(), {**TRAINING_STARTS, **task_over})
+        check_ranges(task_config)
         config = override(ImitationConfig(), imitation_over)
         task.build(task_config)  # unknown objects, a bad object XML: here, before any work
     except (ValueError, SceneError) as err:

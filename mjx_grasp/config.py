@@ -93,6 +93,39 @@ def default_config() -> TaskConfig:
     return TaskConfig()
 
 
+def check_ranges(task: TaskConfig) -> None:
+    """Raise ValueError (one line) for task settings whose maths is undefined or means nothing (a
+    zero divisor, a negative radius or range). Reward weights may take any sign: a negative one is
+    an experiment, not a typo."""
+    if task.episode_length <= 0:
+        raise ValueError(f"episode_length must be positive, got {task.episode_length}")
+    r = task.reward
+    positive = {"task.sim_dt": task.sim_dt, "task.ctrl_dt": task.ctrl_dt,
+                "task.velocity_fraction": task.velocity_fraction,
+                "task.reward.dist_scale": r.dist_scale, "task.reward.vel_divisor": r.vel_divisor,
+                "task.reward.lift_height": r.lift_height}
+    for name, value in positive.items():
+        if not value > 0:
+            raise ValueError(f"{name} must be positive, got {value}")
+    at_least_zero = {"task.reward.vel_radius": r.vel_radius, "task.reward.lift_radius": r.lift_radius,
+                     "task.reward.lift_ramp_height": r.lift_ramp_height,
+                     "task.object_yaw_range": task.object_yaw_range}
+    for name, value in at_least_zero.items():
+        if not value >= 0:
+            raise ValueError(f"{name} must be 0 or more, got {value}")
+    if not 0 <= task.joint_noise <= 1:
+        raise ValueError(f"task.joint_noise must be a fraction in [0, 1], got {task.joint_noise}")
+    if len(task.object_xy_range) != 2 or not all(v >= 0 for v in task.object_xy_range):
+        raise ValueError(f"task.object_xy_range must be two ranges of 0 or more (x,y), got "
+                         f"{','.join(str(v) for v in task.object_xy_range)}")
+    if len(task.object_offset) != 2:
+        raise ValueError(f"task.object_offset must be two numbers (x,y), got "
+                         f"{','.join(str(v) for v in task.object_offset)}")
+    if len(task.kv) != 7 or not all(v >= 0 for v in task.kv):
+        raise ValueError(f"task.kv must be seven gains of 0 or more, got "
+                         f"{','.join(str(v) for v in task.kv)}")
+
+
 def _coerce(value: Any, annotation: Any, name: str) -> Any:
     """Convert a value (e.g. a string from the command line) to a field's declared type."""
     if isinstance(annotation, str):

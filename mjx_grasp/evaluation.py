@@ -76,14 +76,13 @@ def run_trial(twin: CpuTwin, policy: Callable, seed: int, on_step: Callable | No
     """One episode in the CPU twin under a deterministic policy."""
     obs = twin.reset(np.random.default_rng(seed))
     rules = twin.rules
-    start_z = float(twin.data.userdata[scene.USERDATA_OBJECT_START_Z])
     first, max_lift, result, t = None, 0.0, None, 0
     for t in range(twin.config.episode_length):
         result = twin.step(policy(obs))
         obs = result.obs
         if on_step is not None:
             on_step(twin)
-        max_lift = max(max_lift, float(rules.object_pos(twin.data, np)[2]) - start_z)
+        max_lift = max(max_lift, float(rules.object_rise(twin.data, np)))
         if result.success and first is None:
             first = t
         if result.done:

@@ -152,6 +152,10 @@ class TaskRules:
     def object_pos(self, data, xp):
         return data.xpos[self.object_body(data, xp)]
 
+    def object_rise(self, data, xp):
+        """How far (m) the object is above its height at the episode's start."""
+        return self.object_pos(data, xp)[2] - data.userdata[scene.USERDATA_OBJECT_START_Z]
+
     def object_tilt(self, data, xp):
         """The angle (rad) between the object's z axis and the world's."""
         return tilt(data.xquat[self.object_body(data, xp)], xp)
@@ -200,8 +204,7 @@ class TaskRules:
         left, right = self.finger_contacts(data, xp)
         grasped = left & right
         lifting = (d < r.lift_radius) | (grasped & r.grasp_keeps_lifting)
-        start_z = data.userdata[scene.USERDATA_OBJECT_START_Z]
-        rise = self.object_pos(data, xp)[2] - start_z
+        rise = self.object_rise(data, xp)
         lifted = rise >= r.lift_height
         ramp_height = r.lift_ramp_height if r.lift_ramp_height > 0 else r.lift_height
         terms = {
@@ -226,9 +229,8 @@ class TaskRules:
     def success(self, data, xp):
         """The object is held by both fingers at least lift_height above its start height."""
         left, right = self.finger_contacts(data, xp)
-        rise = self.object_pos(data, xp)[2] - data.userdata[scene.USERDATA_OBJECT_START_Z]
-        # the same sum and comparison as reward_terms' "lifted", so the two never disagree
-        return left & right & (rise >= self.config.reward.lift_height)
+        # the same rise and comparison as reward_terms' "lifted", so the two never disagree
+        return left & right & (self.object_rise(data, xp) >= self.config.reward.lift_height)
 
     def terminated(self, data, xp):
         """End early on a non-finite state or when the object has left the table."""

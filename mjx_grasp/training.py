@@ -31,7 +31,8 @@ xla.configure_for_cpu()
 import jax  # noqa: E402
 
 from mjx_grasp import compat  # noqa: E402
-from mjx_grasp.config import TaskConfig, default_config, from_dict, override  # noqa: E402
+from mjx_grasp.config import (  # noqa: E402
+    TaskConfig, check_ranges, default_config, from_dict, override)
 
 
 LEARNING_RATE_SCHEDULES = ("none", "adaptive_kl")
@@ -178,9 +179,10 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
         raise ConfigError(f"target_success must be in (0, 1], got {ppo.target_success}")
     if ppo.cpu_replay_episodes < 0:
         raise ConfigError(f"cpu_replay_episodes must be 0 or more, got {ppo.cpu_replay_episodes}")
-    if task.episode_length <= 0:
-        raise ConfigError(f"episode_length must be positive, got {task.episode_length}")
-    _validate_task_ranges(task)
+    try:
+        check_ranges(task)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     if ppo.learning_rate_schedule not in LEARNING_RATE_SCHEDULES:
         raise ConfigError(f"learning_rate_schedule must be {' or '.join(LEARNING_RATE_SCHEDULES)}, "
                           f"got {ppo.learning_rate_schedule!r}")
@@ -194,36 +196,6 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
     if ppo.eval_action_rule not in ACTION_RULES:
         raise ConfigError(f"eval_action_rule must be {' or '.join(ACTION_RULES)}, "
                           f"got {ppo.eval_action_rule!r}")
-
-
-def _validate_task_ranges(task: TaskConfig) -> None:
-    """Refuse task settings whose maths is undefined or means nothing (a zero divisor, a negative
-    radius or range). Reward weights may take any sign: a negative one is an experiment, not a typo."""
-    r = task.reward
-    positive = {"task.sim_dt": task.sim_dt, "task.ctrl_dt": task.ctrl_dt,
-                "task.velocity_fraction": task.velocity_fraction,
-                "task.reward.dist_scale": r.dist_scale, "task.reward.vel_divisor": r.vel_divisor,
-                "task.reward.lift_height": r.lift_height}
-    for name, value in positive.items():
-        if not value > 0:
-            raise ConfigError(f"{name} must be positive, got {value}")
-    at_least_zero = {"task.reward.vel_radius": r.vel_radius, "task.reward.lift_radius": r.lift_radius,
-                     "task.reward.lift_ramp_height": r.lift_ramp_height,
-                     "task.object_yaw_range": task.object_yaw_range}
-    for name, value in at_least_zero.items():
-        if not value >= 0:
-            raise ConfigError(f"{name} must be 0 or more, got {value}")
-    if not 0 <= task.joint_noise <= 1:
-        raise ConfigError(f"task.joint_noise must be a fraction in [0, 1], got {task.joint_noise}")
-    if len(task.object_xy_range) != 2 or not all(v >= 0 for v in task.object_xy_range):
-        raise ConfigError(f"task.object_xy_range must be two ranges of 0 or more (x,y), got "
-                          f"{','.join(str(v) for v in task.object_xy_range)}")
-    if len(task.object_offset) != 2:
-        raise ConfigError(f"task.object_offset must be two numbers (x,y), got "
-                          f"{','.join(str(v) for v in task.object_offset)}")
-    if len(task.kv) != 7 or not all(v >= 0 for v in task.kv):
-        raise ConfigError(f"task.kv must be seven gains of 0 or more, got "
-                          f"{','.join(str(v) for v in task.kv)}")
 
 
 # ---- run directory -----------------------------------------------------------------------------

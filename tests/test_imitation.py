@@ -65,6 +65,7 @@ def test_the_exported_file_acts_as_the_network(tiny_run, tmp_path):
     (["-o", "p.npz", "--episodes", "0"], "--episodes must be > 0"),
     (["-o", "p.npz", "--iterations", "x"], "expected int"),
     (["-o", "p.npz", "--task.objects", "cube,banana"], "unknown object 'banana'"),
+    (["-o", "p.npz", "--task.joint_noise", "-0.1"], "task.joint_noise must be a fraction in [0, 1]"),
     # a user's object replaces the default four (and is checked first)
     (["-o", "p.npz", "--task.object_xml", "missing.xml"], "object file not found: missing.xml"),
 ])
