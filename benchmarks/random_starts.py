@@ -6,13 +6,16 @@ starts than a CPU run can afford in training, and per object.
       FILE.npz [FILE.npz ...] [--starts 512] [--seed 0] [--task FILE.npz] [--failures]
 
 The task is the first file's own (its saved task config: object ranges, joint noise, objects), or
-that of --task's file; every policy file is run on the same N starts. One JSON line a file.
+that of --task's file; every policy file is run on the same N starts (a note on stderr names
+any file trained on another task). One JSON line a file.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import sys
 
 import numpy as np
 
@@ -69,6 +72,17 @@ def main() -> None:
     task_file = NumpyPolicy.load(args.task) if args.task else policies[0]
     task_config = override(default_config(), task_file.metadata.get("task_config") or {})
     objects = task_config.objects or (task_config.object,)
+    # A file trained on another task (say, another object list) is still run on these starts; say
+    # so, since its rate then is not the one on its own task. The reward is left out: it changes
+    # neither the starts nor what counts as success.
+    own = dataclasses.asdict(task_config)
+    for path, policy in zip(args.policies, policies):
+        theirs = dataclasses.asdict(
+            override(default_config(), policy.metadata.get("task_config") or {}))
+        differ = sorted(k for k in own if k != "reward" and own[k] != theirs[k])
+        if differ:
+            print(f"note: {path} was trained on another task ({', '.join(differ)} differ); it "
+                  f"runs on {args.task or args.policies[0]}'s starts", file=sys.stderr)
     start, results = success_over_starts(policies, task_config, args.starts, args.seed)
     index = start["object"]
     for path, r in zip(args.policies, results):
