@@ -10,7 +10,7 @@
 #               (carry it along, e.g. INIT=runs/init/000000051200 with carry [".whl",
 #               "runs/init"]) or a policy file (e.g. INIT=policies/panda_lift.npz, the imitation-
 #               trained one; its value network starts fresh) with the settings that slowed the
-#               loss in CPU fine-tunes (README, Status): learning rate 1e-4, entropy cost 0,
+#               loss in CPU fine-tunes (README, Run log): learning rate 1e-4, entropy cost 0,
 #               60-step unrolls (batch 1024 x 4 minibatches, 4 updates), 512 evaluation envs,
 #               30 evaluations, acting by tanh of the mean as the policy files do
 #               With a policy file: INIT_STD (default 0.3), its std set to it at the start (on
@@ -20,7 +20,7 @@
 #               (1M) their drift alone cost 9 of the 42 grid starts the file passed (README).
 #               With a checkpoint, INIT_COUNT (if set) recounts its normaliser the same way, and
 #               EXTRA="--fresh_value_network true --vf_loss_coefficient 0" starts its value network
-#               afresh and never trains it: on CPU (twenty-third session, README, Status) the
+#               afresh and never trains it: on CPU (twenty-third session, README, Run log) the
 #               fine-tunes from g99_y10 with its value network fell from 81-88% to 0-3% within
 #               0.3M steps; with a fresh one that never learnt they held 81-97% for 0.75M (seed 0)
 #               and 0.97M (seed 1) steps.
@@ -64,13 +64,13 @@ python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mu
 # steps, 64 updates): PPO progresses per iteration, and the default iteration (163,840 steps) left
 # 13.76M steps at 84 iterations. An evaluation every 3M steps, on 1024 envs
 # (last time 4096 evaluation envs took 186 s of a 455 s run).
-# Evaluations act by the squashed Gaussian's mean (README, Status: on CPU, tanh of the mean failed
+# Evaluations act by the squashed Gaussian's mean (README, Run log: on CPU, tanh of the mean failed
 # where it and the sampled policy succeeded); the target is reached under that rule.
 # The runs from scratch start their envs out of phase (--stagger_episodes): the tenth session's
 # nominal and paper runs (in lockstep, every iteration's data 5 consecutive steps of all 4096
 # episodes) never reached the lifting phase in 21M steps; on CPU with that iteration shape (256
 # envs) staggered training episodes reached it for a while (and lost it), in lockstep never
-# (README, Status). Staggered too (eleventh session, before the normaliser's floor), the nominal
+# (README, Run log). Staggered too (eleventh session, before the normaliser's floor), the nominal
 # and paper runs never grasped in 30M steps, nor did one with 10-step unrolls (nominal_u10).
 common=(--no-progress --num_envs 4096 --num_eval_envs 1024 --num_timesteps 60000000 --num_evals 20
         --target_success 0.95 --eval_action_rule squashed_mean
@@ -81,7 +81,7 @@ scratch=(--stagger_episodes true)
 fixed_start=(--num_eval_envs 128)
 # 10-step unrolls, staggered, at the fixed start: the runs below that follow the CPU preset
 preset_like=(--unroll_length 10 "${scratch[@]}" "${fixed_start[@]}")
-# The changed reward (README, Status): r_dist = 1 - tanh(2.5 d) and the lift ramp
+# The changed reward (README, Run log): r_dist = 1 - tanh(2.5 d) and the lift ramp
 changed_reward=(--task.reward.dist_scale 2.5 --task.reward.lift 2)
 randomized=(--num_resets_per_eval 1 --task.object_xy_range 0.1,0.1 --task.joint_noise 0.02
             --task.objects cube,small_cube,cylinder,screwdriver)
@@ -118,11 +118,11 @@ has paper && launch paper --task.reward.dist_scale 1 "${scratch[@]}" "${fixed_st
 has nominal && launch nominal "${changed_reward[@]}" "${scratch[@]}" \
   "${fixed_start[@]}"
 # nominal_u10: only when named in RUNS; nominal with 10-step unrolls (40,960 env steps an iteration),
-# the unroll length of the CPU preset whose run reached the lifting phase (README, Status)
+# the unroll length of the CPU preset whose run reached the lifting phase (README, Run log)
 has nominal_u10 && launch nominal_u10 "${changed_reward[@]}" "${preset_like[@]}"
 # noramp_u10: only when named in RUNS; nominal_u10 without the lift ramp (r_dist's scale 2.5 only):
 # the reward of the eleventh session's CPU preset run's first stage, which learnt to grasp; its
-# second stage, the ramp turned on (ramp_ft below), then reached 100% (README, Status). In the
+# second stage, the ramp turned on (ramp_ft below), then reached 100% (README, Run log). In the
 # twelfth session the preset reached 100% in one stage too (2.87M steps), with the ramp on from
 # the start as nominal_u10 and nominal_8x10 have it
 has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 "${preset_like[@]}"

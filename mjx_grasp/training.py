@@ -53,7 +53,7 @@ class PPOConfig:
     # learning rate, entropy cost, discount and updates per batch: MuJoCo Playground's settings for
     # its MJX Panda pick task. On CPU (one seed each) training episodes reached the lifting phase
     # with them by 0.53M steps (dist_scale 2.5) and 1.27M (the paper's reward), where Brax's usual
-    # 3e-4 / 1e-2 / 0.99 / 4 had not by 1.50M and 4.26M (README, "Status").
+    # 3e-4 / 1e-2 / 0.99 / 4 had not by 1.50M and 4.26M (README, Run log).
     learning_rate: float = 1e-3
     entropy_cost: float = 2e-2
     discounting: float = 0.97  # at 250 Hz: a horizon of about 33 steps (0.13 s); the reward is dense
@@ -80,7 +80,7 @@ class PPOConfig:
     # Without a floor, what never varied before is blown up the moment it does: at the paper's
     # fixed start the resting cube's position and orientation had stds of 1e-6 to 3e-4 after 21M
     # steps (tenth session's GPU runs), so the first touch fed the networks inputs in the
-    # thousands (value loss 8,400, KL 11, policy means of 20 in one interval; README, Status).
+    # thousands (value loss 8,400, KL 11, policy means of 20 in one interval; README, Run log).
     # 0.01 is 1 cm, 0.01 rad/s, about 1 degree of a quaternion; 10 is SB3's VecNormalize clip.
     obs_std_floor: float = 0.01
     obs_clip: float | None = 10.0
@@ -89,7 +89,7 @@ class PPOConfig:
     deterministic_eval: bool = True
     # The deterministic action of evaluations (and of the exported file): "tanh_mean", tanh of the
     # Gaussian mean (Brax's), or "squashed_mean", the mean of the tanh-squashed Gaussian the policy
-    # samples from in training (policy_file.ACTION_RULES; README, "Status", on why it matters).
+    # samples from in training (policy_file.ACTION_RULES; README, Run log, on why it matters).
     eval_action_rule: str = "tanh_mean"
     # Re-draw every env's start state this many times per evaluation interval (Brax's auto-reset
     # otherwise returns each env to its own first start): useful with randomisation.
@@ -106,7 +106,7 @@ class PPOConfig:
     # At the end of a run (not an interrupted one): export its newest checkpoint to policy.npz and
     # replay that file for this many episodes of the training task in CPU MuJoCo (summary.json's
     # cpu_replay). The evaluations run in MJX, and a policy that succeeds there can fail in C
-    # MuJoCo: at the fixed start one CPU run's 100% policy went 0/10 (README, Status). 0: off.
+    # MuJoCo: at the fixed start one CPU run's 100% policy went 0/10 (README, Run log). 0: off.
     cpu_replay_episodes: int = 10
     # With --init-from: the std of the policy's Gaussian (pre-tanh) set to this for every action
     # at the start, in place of the file's or checkpoint's (train.py imitate writes 0.05). None:
@@ -263,7 +263,7 @@ def evaluated_checkpoints(run_dir: str | Path) -> list[tuple[int, float, Path]]:
 def best_checkpoint(run_dir: str | Path) -> tuple[int, float, Path] | None:
     """The evaluated checkpoint with the highest success rate (the latest of equals), or None.
 
-    Fine-tunes here often peak and then fall (README, Status), so the newest checkpoint is not
+    Fine-tunes here often peak and then fall (README, Run log), so the newest checkpoint is not
     always the one to keep. With few or redrawn evaluation starts the peak is partly luck: check
     the file it exports (`eval.py --paper`)."""
     return best_of(evaluated_checkpoints(run_dir))
