@@ -20,8 +20,7 @@ import sys
 import numpy as np
 
 from mjx_grasp import NumpyPolicy
-from mjx_grasp.config import default_config, override
-from mjx_grasp.evaluation import mjx_episode_outcomes
+from mjx_grasp.evaluation import mjx_episode_outcomes, saved_task_config
 
 
 def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, seed: int):
@@ -70,15 +69,14 @@ def main() -> None:
     args = parser.parse_args()
     policies = [NumpyPolicy.load(p) for p in args.policies]
     task_file = NumpyPolicy.load(args.task) if args.task else policies[0]
-    task_config = override(default_config(), task_file.metadata.get("task_config") or {})
+    task_config = saved_task_config(task_file)
     objects = task_config.objects or (task_config.object,)
     # A file trained on another task (say, another object list) is still run on these starts; say
     # so, since its rate then is not the one on its own task. The reward is left out: it changes
     # neither the starts nor what counts as success.
     own = dataclasses.asdict(task_config)
     for path, policy in zip(args.policies, policies):
-        theirs = dataclasses.asdict(
-            override(default_config(), policy.metadata.get("task_config") or {}))
+        theirs = dataclasses.asdict(saved_task_config(policy))
         differ = sorted(k for k in own if k != "reward" and own[k] != theirs[k])
         if differ:
             print(f"note: {path} was trained on another task ({', '.join(differ)} differ); it "

@@ -63,11 +63,15 @@ class Trial:
     final_grip_to_object: float  # m
 
 
+def saved_task_config(policy: NumpyPolicy) -> TaskConfig:
+    """The task config the policy's file was trained on (the defaults where the file says none)."""
+    saved = policy.metadata.get("task_config")
+    return override(default_config(), saved) if saved else default_config()
+
+
 def case_config(policy: NumpyPolicy, case: Case) -> TaskConfig:
     """The policy's task config (from its file) with the case's object and start changes."""
-    saved = policy.metadata.get("task_config")
-    base = override(default_config(), saved) if saved else default_config()
-    return override(base, {"object": case.object, "object_xml": case.object_xml, "objects": (),
+    return override(saved_task_config(policy), {"object": case.object, "object_xml": case.object_xml, "objects": (),
                            "joint_noise": case.joint_noise, "object_offset": case.object_offset,
                            "object_xy_range": (0.0, 0.0), "object_yaw_range": 0.0})
 
