@@ -71,9 +71,10 @@ def saved_task_config(policy: NumpyPolicy) -> TaskConfig:
 
 def case_config(policy: NumpyPolicy, case: Case) -> TaskConfig:
     """The policy's task config (from its file) with the case's object and start changes."""
-    return override(saved_task_config(policy), {"object": case.object, "object_xml": case.object_xml, "objects": (),
-                           "joint_noise": case.joint_noise, "object_offset": case.object_offset,
-                           "object_xy_range": (0.0, 0.0), "object_yaw_range": 0.0})
+    return override(saved_task_config(policy), {
+        "object": case.object, "object_xml": case.object_xml, "objects": (),
+        "joint_noise": case.joint_noise, "object_offset": case.object_offset,
+        "object_xy_range": (0.0, 0.0), "object_yaw_range": 0.0})
 
 
 def run_trial(twin: CpuTwin, policy: Callable, seed: int, on_step: Callable | None = None) -> Trial:
