@@ -24,6 +24,10 @@
 #               fine-tunes from g99_y10 with its value network fell from 81-88% to 0-3% within
 #               0.3M steps; with a fresh one that never learnt they held 81-97% for 0.75M (seed 0)
 #               and 0.97M (seed 1) steps.
+#               Thirty-third session, H200, INIT=benchmarks/results/2026-12-18-cpu-s23/imit_r4_vf0/
+#               policy_1075200.npz, EXTRA="--num_timesteps 20000000 --vf_loss_coefficient 0":
+#               95.5% at 2.95M env steps (226 s, 156 s of it compiling; policies/panda_lift_gpu.npz);
+#               with --seed 1 at most 93.2% (3.69M), then down to 65.4% (9.58M)
 #   nominal_ft: only when named in RUNS; the nominal task (the paper's fixed start) fine-tuned from
 #               INIT with the same settings
 # The others with the trainer's default PPO settings (MuJoCo Playground's for its Panda pick task:
