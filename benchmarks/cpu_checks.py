@@ -4,7 +4,8 @@
 
 Each count is successful episodes (deterministic policy, seeds as named):
   noise2_cube_s100_139           the cube, joint noise 2%, seeds 100-139 (of 40)
-  cube_y+-0.08/0.10_noise1       the cube moved 8 cm either way or 10 cm in y, joint noise 1%,
+  cube_y{+0.08,-0.08,+0.10}_noise1_s200_219
+                                 the cube moved 8 cm either way or 10 cm in y, joint noise 1%,
                                  seeds 200-219 (of 20 each)
   OBJECT_noise2_s300_319         the smaller cube, screwdriver, cylinder, joint noise 2%,
                                  seeds 300-319 (of 20 each)
