@@ -7,7 +7,7 @@ starts than a CPU run can afford in training, and per object.
 
 The task is the first file's own (its saved task config: object ranges, joint noise, objects), or
 that of --task's file; every policy file is run on the same N starts (a note on stderr names
-any file trained on another task). One JSON line a file.
+any file trained on another task). One JSON line a file, printed as each file finishes.
 """
 
 from __future__ import annotations
@@ -25,9 +25,11 @@ from mjx_grasp.evaluation import mjx_episode_outcomes, saved_task_config
 
 def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, seed: int):
     """The starts, arrays over them: {"object": its index in the task's objects, "object_xy":
-    where it started (m)}; and per policy, arrays over the same starts: {"success" (at the last
-    step), "max_lift", "final_grip_to_object" (m, as evaluation.mjx_episode_outcomes gives
-    them)}. The weights go into one jitted rollout as arguments, so files of one network shape
+    where it started (m)}; and an iterator that runs the policies one by one, giving for each
+    arrays over the same starts: {"success" (at the last step), "max_lift",
+    "final_grip_to_object" (m, as evaluation.mjx_episode_outcomes gives them)}. Lazy, so that a
+    caller can print each file's line as it comes (a run cut short by a time limit keeps what it
+    finished). The weights go into one jitted rollout as arguments, so files of one network shape
     and action rule compile once (as constants, each file compiled its own 600-step program)."""
     import copy
 
@@ -42,19 +44,20 @@ def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, s
                                            env.rules.object_pos(d, jp)))(state.pipeline_state)
     start = {"object": np.asarray(index), "object_xy": np.asarray(start_pos)[:, :2]}
     rollouts = {}  # by what the arrays do not carry: activation, action rule, observation clip
-    out = []
-    for policy in policies:
-        static = (policy.activation, policy.action_rule, policy.obs_clip)
-        if static not in rollouts:
-            def rollout(arrays, s, template=policy):
-                traced = copy.copy(template)  # the same rules, the weights as traced arrays
-                traced.obs_mean, traced.obs_std, traced.kernels, traced.biases = arrays
-                return mjx_episode_outcomes(env, s, lambda obs: traced(obs, jp))
-            rollouts[static] = jax.jit(rollout)
-        arrays = (policy.obs_mean, policy.obs_std, policy.kernels, policy.biases)
-        ok, lift, dist = (np.asarray(a) for a in rollouts[static](arrays, state))
-        out.append({"success": ok > 0.5, "max_lift": lift, "final_grip_to_object": dist})
-    return start, out
+
+    def outcomes():
+        for policy in policies:
+            static = (policy.activation, policy.action_rule, policy.obs_clip)
+            if static not in rollouts:
+                def rollout(arrays, s, template=policy):
+                    traced = copy.copy(template)  # the same rules, the weights as traced arrays
+                    traced.obs_mean, traced.obs_std, traced.kernels, traced.biases = arrays
+                    return mjx_episode_outcomes(env, s, lambda obs: traced(obs, jp))
+                rollouts[static] = jax.jit(rollout)
+            arrays = (policy.obs_mean, policy.obs_std, policy.kernels, policy.biases)
+            ok, lift, dist = (np.asarray(a) for a in rollouts[static](arrays, state))
+            yield {"success": ok > 0.5, "max_lift": lift, "final_grip_to_object": dist}
+    return start, outcomes()
 
 
 def main() -> None:
@@ -89,12 +92,14 @@ def main() -> None:
                       for k, name in enumerate(objects)}
         print(json.dumps({"policy": path, "task": args.task or args.policies[0],
                           "starts": args.starts, "seed": args.seed,
-                          "success_rate": float(ok.mean()), "per_object": per_object}))
+                          "success_rate": float(ok.mean()), "per_object": per_object}),
+              flush=True)
         for i in np.flatnonzero(~ok) if args.failures else ():
             print(json.dumps({"failed": path, "start": int(i), "object": objects[index[i]],
                               "object_xy": [round(float(v), 4) for v in start["object_xy"][i]],
                               **{key: round(float(r[key][i]), 4)
-                                 for key in ("max_lift", "final_grip_to_object")}}))
+                                 for key in ("max_lift", "final_grip_to_object")}}),
+                  flush=True)
 
 
 if __name__ == "__main__":
