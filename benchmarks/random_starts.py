@@ -43,9 +43,9 @@ def success_over_starts(policies: list[NumpyPolicy], task_config, starts: int, s
     index, start_pos = jax.vmap(lambda d: (env.rules.object_index(d, jp),
                                            env.rules.object_pos(d, jp)))(state.pipeline_state)
     start = {"object": np.asarray(index), "object_xy": np.asarray(start_pos)[:, :2]}
-    rollouts = {}  # by what the arrays do not carry: activation, action rule, observation clip
 
     def outcomes():
+        rollouts = {}  # by what the arrays do not carry: activation, action rule, observation clip
         for policy in policies:
             static = (policy.activation, policy.action_rule, policy.obs_clip)
             if static not in rollouts:
