@@ -141,9 +141,10 @@ has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 "${preset_like[
 # 470-s call, its distance reward rising at nearly every log, 0% success. Resumed on an H200 in the
 # nineteenth session beside randomized_cur to 49.15M: grasped 105 of 600 steps of the deterministic
 # episode, still 0% (benchmarks/results/2026-12-17-h200b, randomized_cur's 9.18M there too).
-# Resumed alone on an H200 in the thirty-fifth session (MEM_SHARE=0.8, 470 s) to 72.09M: grasped
-# 208 of 600 steps at 68.81M, the lift ramp's reward still ~0; 0%. Its last checkpoint is kept, so
-# RESUME=benchmarks/results/2026-12-20-h200 (in the tree, no carry needed) goes on from it.
+# Resumed alone on an H200 in the thirty-fifth session (MEM_SHARE=0.8, 470 s) to 72.09M: both
+# fingers on the cube 208 of 600 steps at 68.81M, but with the gripper open (README), so no lift;
+# 0%. Its last checkpoint is kept, so RESUME=benchmarks/results/2026-12-20-h200 (in the tree, no
+# carry needed) goes on from it.
 has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" \
   --batch_size 512 --num_minibatches 64 "${preset_like[@]}"
 # ramp_ft: only when named in RUNS; the CPU preset run's second stage on the GPU: the nominal reward
