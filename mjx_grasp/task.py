@@ -207,12 +207,11 @@ class TaskRules:
         rise = self.object_rise(data, xp)
         lifted = rise >= r.lift_height
         ramp_height = r.lift_ramp_height if r.lift_ramp_height > 0 else r.lift_height
+        closing = (1.0 + a_g) / 2.0 if r.lift_grip_linear else xp.maximum(a_g, 0.0)
         terms = {
             "dist": xp.where(lifting, r.lift_dist, r.reach_dist) * r_dist,
             "vel": xp.where(lifting, r.lift_vel, r.reach_vel) * r_vel,
-            "grip": xp.where(
-                lifting, r.lift_grip * xp.maximum(a_g, 0.0), r.reach_grip * xp.maximum(-a_g, 0.0)
-            ),
+            "grip": xp.where(lifting, r.lift_grip * closing, r.reach_grip * xp.maximum(-a_g, 0.0)),
             "grasp": xp.where(lifting & grasped, r.grasp, 0.0),
             "lift": xp.where(lifting & grasped,
                              r.lift * xp.clip(rise / ramp_height, 0.0, 1.0), 0.0),

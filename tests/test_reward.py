@@ -75,6 +75,25 @@ def test_lifting_phase_rewards_closing(twin):
     assert r_open == pytest.approx(1.9800027, abs=1e-6)
 
 
+def test_linear_lifting_grip_pays_for_any_move_towards_closing_when_asked():
+    """reward.lift_grip_linear (not in the paper, off by default): in the lifting phase
+    r_grip = (1 + a_g) / 2, so a gripper still opening earns more the less it opens."""
+    twin = replay.CpuTwin(overrides={"reward.lift_grip_linear": True})
+    data = _state(twin, [0.02, 0, 0], start_z=0.48688)
+    for a_g, grip in ((-1.0, 0.0), (-0.9, 0.05), (0.0, 0.5), (0.5, 0.75), (1.0, 1.0)):
+        _, terms, flags = _reward(twin, data, a_g)
+        assert flags["lifting"]
+        assert terms["grip"] == pytest.approx(grip, abs=1e-6)
+    # The reaching phase is as written: 0.1 * |a_g| for opening, nothing for closing.
+    far = _state(twin, [0.05, 0, 0])
+    assert _reward(twin, far, -0.5)[1]["grip"] == pytest.approx(0.05)
+    assert _reward(twin, far, 0.5)[1]["grip"] == 0.0
+    # As written, opening in the lifting phase earns nothing however little it opens.
+    as_written = replay.CpuTwin()
+    data = _state(as_written, [0.02, 0, 0], start_z=0.48688)
+    assert _reward(as_written, data, -0.1)[1]["grip"] == 0.0
+
+
 def test_grasp_when_both_fingers_touch(twin):
     # Cube centred between the pads, each finger at 2.9 cm: both pads press the 6 cm cube.
     # The cube is put back at its start height, so it is grasped but not lifted:
