@@ -147,14 +147,19 @@ has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 "${preset_like[
 # carry needed) goes on from it.
 has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" \
   --batch_size 512 --num_minibatches 64 "${preset_like[@]}"
-# nominal_gl: only when named in RUNS; nominal_8x10 going on from INIT (its 72.09M checkpoint:
-# INIT=benchmarks/results/2026-12-20-h200/nominal_8x10/checkpoints/000072089600, in the tree) with
+# nominal_gl: only when named in RUNS; nominal_8x10 going on from INIT (by default its 72.09M
+# checkpoint, benchmarks/results/2026-12-20-h200/nominal_8x10/checkpoints/000072089600) with
 # its settings and one change to the reward, reward.lift_grip_linear: the lifting phase's r_grip
 # pays (1 + a_g) / 2, for any move towards closing, where at 72.09M the gripper stayed open on the
 # cube and the paper's max(a_g, 0) paid it nothing for closing less (README, Run log). Params and
 # normaliser carry over (as on a resume); the optimiser starts afresh (as on a resume too).
+# Thirty-sixth session, H200, alone (MEM_SHARE=0.8), a call cut to 276 s by the device time left:
+# 7.86M steps at about 75,000 training steps/s, 0%; the deterministic episode's grip reward 44 ->
+# 67, the gripper still open (README). Its last checkpoint is kept:
+# RUNS=nominal_gl RESUME=benchmarks/results/2026-12-20-h200b goes on from it.
 has nominal_gl && launch nominal_gl "${changed_reward[@]}" --task.reward.lift_grip_linear true \
-  --init-from "${INIT:?INIT=CHECKPOINT for nominal_gl}" --discounting 0.99 \
+  --init-from "${INIT:-benchmarks/results/2026-12-20-h200/nominal_8x10/checkpoints/000072089600}" \
+  --discounting 0.99 \
   --batch_size 512 --num_minibatches 64 "${preset_like[@]}" --num_timesteps 40000000 --num_evals 16
 # ramp_ft: only when named in RUNS; the CPU preset run's second stage on the GPU: the nominal reward
 # (ramp on) from INIT (e.g. INIT=runs/dev/noramp_u10/checkpoints/STEP on a machine still warm), with
