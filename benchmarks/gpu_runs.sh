@@ -154,7 +154,7 @@ has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" \
 # cube and the paper's max(a_g, 0) paid it nothing for closing less (README, Run log). Params and
 # normaliser carry over (as on a resume); the optimiser starts afresh (as on a resume too).
 # Thirty-sixth session, H200, alone (MEM_SHARE=0.8), a call cut to 276 s by the device time left:
-# 7.86M steps at about 75,000 training steps/s, 0%; the deterministic episode's grip reward 44 ->
+# 7.86M steps at about 74,500 training steps/s, 0%; the deterministic episode's grip reward 44 ->
 # 67, the gripper still open (README). Its last checkpoint is kept:
 # RUNS=nominal_gl RESUME=benchmarks/results/2026-12-20-h200b goes on from it.
 has nominal_gl && launch nominal_gl "${changed_reward[@]}" --task.reward.lift_grip_linear true \

@@ -37,11 +37,12 @@ class RewardConfig:
     lift_dist: float = 1.0
     lift_vel: float = 1.0
     lift_grip: float = 1.0  # w_grip: not given in the paper; 1 like the other unweighted terms
-    # Not in the paper: in the lifting phase r_grip = (1 + a_g) / 2, which pays for any move towards
-    # closing, where the paper's max(a_g, 0) pays nothing until a_g > 0. The reaching phase's term
-    # (paid for opening) keeps a policy's gripper mean far on the open side; with the paper's term
-    # its samples near the cube then never close, so closing is never rewarded (the GPU nominal run
-    # at 72M steps: both fingers on the cube, the mean 3.8 std from closing). Off, as written.
+    # Not in the paper: in the lifting phase r_grip = (1 + a_g) / 2, which pays for any move
+    # towards closing, where the paper's max(a_g, 0) pays nothing until a_g > 0. The reaching
+    # phase's term (paid for opening) keeps a policy's gripper mean far on the open side; with the
+    # paper's term its samples near the cube then hardly ever close, so closing is seldom paid (the
+    # GPU nominal run at 72M steps: both fingers on the cube, the mean 3.8 std from closing).
+    # Off, as written.
     lift_grip_linear: bool = False
     grasp: float = 0.5  # both fingers touch the object
     success: float = 2.0  # object higher than its start by lift_height
