@@ -145,8 +145,8 @@ has noramp_u10 && launch noramp_u10 --task.reward.dist_scale 2.5 "${preset_like[
 # fingers on the cube 208 of 600 steps at 68.81M, but with the gripper open (README), so no lift;
 # 0%. Its last checkpoint is kept, so RESUME=benchmarks/results/2026-12-20-h200 (in the tree, no
 # carry needed) goes on from it.
-has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" \
-  --batch_size 512 --num_minibatches 64 "${preset_like[@]}"
+shape_8x10=(--batch_size 512 --num_minibatches 64 "${preset_like[@]}")
+has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" "${shape_8x10[@]}"
 # nominal_gl: only when named in RUNS; nominal_8x10 going on from INIT (by default its 72.09M
 # checkpoint, benchmarks/results/2026-12-20-h200/nominal_8x10/checkpoints/000072089600) with
 # its settings and one change to the reward, reward.lift_grip_linear: the lifting phase's r_grip
@@ -159,8 +159,7 @@ has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" \
 # RUNS=nominal_gl RESUME=benchmarks/results/2026-12-20-h200b goes on from it.
 has nominal_gl && launch nominal_gl "${changed_reward[@]}" --task.reward.lift_grip_linear true \
   --init-from "${INIT:-benchmarks/results/2026-12-20-h200/nominal_8x10/checkpoints/000072089600}" \
-  --discounting 0.99 \
-  --batch_size 512 --num_minibatches 64 "${preset_like[@]}" --num_timesteps 40000000 --num_evals 16
+  --discounting 0.99 "${shape_8x10[@]}" --num_timesteps 40000000 --num_evals 16
 # ramp_ft: only when named in RUNS; the CPU preset run's second stage on the GPU: the nominal reward
 # (ramp on) from INIT (e.g. INIT=runs/dev/noramp_u10/checkpoints/STEP on a machine still warm), with
 # noramp_u10's settings otherwise
