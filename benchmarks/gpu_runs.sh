@@ -157,6 +157,9 @@ has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" "${shape_8x10[@]}
 # 7.86M steps at about 74,500 training steps/s, 0%; the deterministic episode's grip reward 44 ->
 # 67, the gripper still open (README). Its last checkpoint is kept:
 # RUNS=nominal_gl RESUME=benchmarks/results/2026-12-20-h200b goes on from it.
+# Thirty-seventh session (no GPU came): that checkpoint fine-tuned on CPU with 64 envs and this
+# reward first succeeded 4.09M steps on and held it at 14 of 21 evaluations to +6.03M
+# (benchmarks/results/2026-12-20-cpu-s37/gpu_gl786; README, Run log).
 has nominal_gl && launch nominal_gl "${changed_reward[@]}" --task.reward.lift_grip_linear true \
   --init-from "${INIT:-benchmarks/results/2026-12-20-h200/nominal_8x10/checkpoints/000072089600}" \
   --discounting 0.99 "${shape_8x10[@]}" --num_timesteps 40000000 --num_evals 16
