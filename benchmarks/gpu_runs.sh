@@ -166,15 +166,16 @@ has nominal_gl && launch nominal_gl "${changed_reward[@]}" --task.reward.lift_gr
 # gl_u10, gl_mb64: only when named in RUNS; nominal_gl's reward going on from GL_INIT (by default
 # its 7.86M checkpoint, benchmarks/results/2026-12-20-h200b/nominal_gl/checkpoints/000007864320)
 # with PPO iterations of one 10-step unroll (40,960 env steps) where nominal_gl's are 8 unrolls
-# (327,680): the CPU fine-tune that succeeded from that checkpoint (thirty-seventh session, 64
-# envs) took 800 iterations, which nominal_gl's shape makes about 50 minutes of a card.
-#   gl_u10:  batch 512 x 8 minibatches: 64 updates an iteration (as that fine-tune), of 5,120 samples
-#   gl_mb64: batch 64 x 64 minibatches: 512 updates an iteration, of 640 samples (that fine-tune's
-#            minibatch and its updates per env step)
+# (327,680): the CPU fine-tunes that succeeded from that checkpoint (64 envs) took 798 iterations
+# (seed 0, thirty-seventh session) and 437 (seed 1, forty-second), which nominal_gl's shape at its
+# 74,500 steps/s makes 59 and 32 minutes of a card.
+#   gl_u10:  batch 512 x 8 minibatches: 64 updates an iteration (as those fine-tunes), of 5,120 samples
+#   gl_mb64: batch 64 x 64 minibatches: 512 updates an iteration, of 640 samples (those fine-tunes'
+#            minibatch and their updates per env step)
 # Neither has run yet: no GPU came in the forty-first and forty-second sessions (README, Run log).
 gl_from=("${changed_reward[@]}" --task.reward.lift_grip_linear true --discounting 0.99
          --init-from "${GL_INIT:-benchmarks/results/2026-12-20-h200b/nominal_gl/checkpoints/000007864320}"
-         --unroll_length 10 "${scratch[@]}" "${fixed_start[@]}" --num_timesteps 40000000 --num_evals 41)
+         "${preset_like[@]}" --num_timesteps 40000000 --num_evals 41)
 has gl_u10 && launch gl_u10 "${gl_from[@]}" --batch_size 512 --num_minibatches 8
 has gl_mb64 && launch gl_mb64 "${gl_from[@]}" --batch_size 64 --num_minibatches 64
 # ramp_ft: only when named in RUNS; the CPU preset run's second stage on the GPU: the nominal reward
