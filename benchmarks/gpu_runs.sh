@@ -160,9 +160,11 @@ has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" "${shape_8x10[@]}
 # Thirty-seventh session (no GPU came): that checkpoint fine-tuned on CPU with 64 envs and this
 # reward first succeeded 4.09M steps on and held it at 14 of 21 evaluations to +6.03M
 # (benchmarks/results/2026-12-20-cpu-s37/gpu_gl786; README, Run log).
-has nominal_gl && launch nominal_gl "${changed_reward[@]}" --task.reward.lift_grip_linear true \
+# nominal_gl's task and discount, shared with gl_u10 and gl_mb64 below
+gl_reward=("${changed_reward[@]}" --task.reward.lift_grip_linear true --discounting 0.99)
+has nominal_gl && launch nominal_gl "${gl_reward[@]}" \
   --init-from "${INIT:-benchmarks/results/2026-12-20-h200/nominal_8x10/checkpoints/000072089600}" \
-  --discounting 0.99 "${shape_8x10[@]}" --num_timesteps 40000000 --num_evals 16
+  "${shape_8x10[@]}" --num_timesteps 40000000 --num_evals 16
 # gl_u10, gl_mb64: only when named in RUNS; nominal_gl's reward going on from GL_INIT (by default
 # its 7.86M checkpoint, benchmarks/results/2026-12-20-h200b/nominal_gl/checkpoints/000007864320)
 # with PPO iterations of one 10-step unroll (40,960 env steps) where nominal_gl's are 8 unrolls
@@ -172,8 +174,8 @@ has nominal_gl && launch nominal_gl "${changed_reward[@]}" --task.reward.lift_gr
 #   gl_u10:  batch 512 x 8 minibatches: 64 updates an iteration (as those fine-tunes), of 5,120 samples
 #   gl_mb64: batch 64 x 64 minibatches: 512 updates an iteration, of 640 samples (those fine-tunes'
 #            minibatch and their updates per env step)
-# Neither has run yet: no GPU came in the forty-first and forty-second sessions (README, Run log).
-gl_from=("${changed_reward[@]}" --task.reward.lift_grip_linear true --discounting 0.99
+# Neither has run yet: no GPU came in the forty-first to forty-third sessions (README, Run log).
+gl_from=("${gl_reward[@]}"
          --init-from "${GL_INIT:-benchmarks/results/2026-12-20-h200b/nominal_gl/checkpoints/000007864320}"
          "${preset_like[@]}" --num_timesteps 40000000 --num_evals 41)
 has gl_u10 && launch gl_u10 "${gl_from[@]}" --batch_size 512 --num_minibatches 8
