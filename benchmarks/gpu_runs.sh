@@ -174,10 +174,12 @@ has nominal_gl && launch nominal_gl "${gl_reward[@]}" \
 #   gl_u10:  batch 512 x 8 minibatches: 64 updates an iteration (as those fine-tunes), of 5,120 samples
 #   gl_mb64: batch 64 x 64 minibatches: 512 updates an iteration, of 640 samples (those fine-tunes'
 #            minibatch and their updates per env step)
-# Neither has run yet: no GPU came in the forty-first to forty-fourth sessions (README, Run log).
-# On CPU (forty-fourth session) the same data shape at 512 envs (one staggered unroll of each an
-# iteration) never succeeded in 6.23M steps, its gripper closing less than those of the 64-env
-# runs (all three seeds closed it; two succeeded).
+# Neither has run yet: no GPU came in the forty-first to forty-fifth sessions (README, Run log).
+# On CPU the same data shape at 512 envs (one staggered unroll of each an iteration) never
+# succeeded: seed 0 in 6.23M steps (forty-fourth session), seed 1 in 4.28M (forty-fifth; its
+# gripper closed for a while, then opened again), where the 64-env runs succeeded in two seeds of
+# three. nominal_gl resumed (RUNS=nominal_gl RESUME=benchmarks/results/2026-12-20-h200b, 8 unrolls
+# of each env an iteration, as those 64-env runs) is the card's nearer match to them.
 gl_from=("${gl_reward[@]}"
          --init-from "${GL_INIT:-benchmarks/results/2026-12-20-h200b/nominal_gl/checkpoints/000007864320}"
          "${preset_like[@]}" --num_timesteps 40000000 --num_evals 41)
