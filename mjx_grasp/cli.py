@@ -228,7 +228,7 @@ def train_main(argv: Sequence[str] | None = None) -> int:
         return 130
     s = result.summary
     line = {k: s[k] for k in ("final_step", "final_success", "wall_s", "compile_s",
-                              "train_steps_per_s")}
+                              "train_steps_per_s", "mean_train_steps_per_s")}
     if s.get("best_eval"):
         line["best_step"], line["best_success"] = s["best_eval"]["step"], s["best_eval"]["success"]
     if "cpu_replay" in s:

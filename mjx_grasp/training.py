@@ -903,7 +903,12 @@ def train(
         "compiled": timer.biggest(),
         "eval_s": last_eval.get("eval/walltime"),
         "train_s": last_eval.get("training/walltime"),
+        # Brax's figure: the last epoch's speed alone
         "train_steps_per_s": last_eval.get("training/sps"),
+        # this leg's steps to its last evaluation over its training time (Brax's, which counts
+        # compiling the training epoch once): on a machine whose speed changes during a run the
+        # two differ
+        "mean_train_steps_per_s": mean_training_speed(last_eval, start_step),
         "final_success": last_eval.get("eval/episode_success_delta"),
         "final_eval_reward": last_eval.get("eval/episode_reward"),
         "success_reached": state["reached"],
@@ -924,6 +929,15 @@ def train(
                                                      ppo.seed)
         summary_path.write_text(json.dumps(summary, indent=2))
     return TrainResult(run_dir, state["last_step"], state["last_ckpt"], summary, params, make_policy)
+
+
+def mean_training_speed(last_eval: dict, start_step: int) -> float | None:
+    """Env steps a second of training over a leg: its steps to `last_eval` (an eval record, step
+    counted from the run's start) over Brax's cumulative training time at that evaluation."""
+    seconds = last_eval.get("training/walltime")
+    if not seconds:  # no evaluation after training began
+        return None
+    return (last_eval["step"] - start_step) / seconds
 
 
 def replay_in_cpu_mujoco(run_dir: Path, task_cfg: TaskConfig, episodes: int, seed: int = 0) -> dict:

@@ -62,6 +62,9 @@ def test_training_runs_and_writes_its_outputs(tiny_run):
     assert saved["ppo"]["policy_hidden_layer_sizes"] == [64, 64]
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["compile_s"] > 0 and summary["train_steps_per_s"] > 0
+    # the run's mean speed: its steps to the last evaluation over Brax's training time there
+    assert summary["mean_train_steps_per_s"] == pytest.approx(
+        evals[-1]["step"] / evals[-1]["training/walltime"])
     # The evaluation (an episode's scan) compiled once for its three runs; Brax's own evaluator
     # compiled it twice on this jax (OnceCompiledEvaluator in mjx_grasp/compat.py).
     assert summary["compiled"]["jit(evaluate)"]["count"] == 1, summary["compiled"]
@@ -574,3 +577,11 @@ def test_squashed_mean_evaluation_acts_as_the_exported_file_does(tmp_path):
     np.testing.assert_allclose(policy(obs), np.asarray(evaluated), atol=1e-5)
     # and not tanh of the mean, which the default rule evaluates
     assert np.abs(policy.with_action_rule("tanh_mean")(obs) - np.asarray(evaluated)).max() > 1e-2
+
+
+def test_mean_training_speed_counts_only_the_legs_own_steps():
+    # a resumed leg from step 200 whose last evaluation, at step 1,200, came after 4 s of training
+    assert training.mean_training_speed({"step": 1200, "training/walltime": 4.0}, 200) == 250.0
+    # no evaluation since training began (only the one before it, which has no training time)
+    assert training.mean_training_speed({"step": 200}, 200) is None
+    assert training.mean_training_speed({}, 0) is None
