@@ -43,12 +43,15 @@
 # Each stops at 95% success of deterministic evaluation episodes or after SECONDS (SIGTERM: it
 # ends after the epoch in flight, its checkpoint and summary written; KILL 90 s later). One
 # archive a run comes back in $OUT.
-# The wheels (.whl/, 50 MB; the tree sent is capped at 64 MiB), made here beforehand with:
+# The wheels (.whl/, 45 MiB; the tree sent, .whl included, is capped at 64 MiB and the tracked
+# files alone were 17 MiB in the forty-eighth session), made here beforehand with:
 #   ../shared/device/wheels.sh absl-py==2.5.1 aiofiles==25.1.0 etils==1.15.0 humanize==4.17.0 \
-#     msgpack==1.2.4 prometheus_client==0.26.0 simplejson==4.3.0 tensorstore==0.1.87 uvloop==0.24.0 \
+#     msgpack==1.2.4 prometheus_client==0.26.0 simplejson==4.3.0 tensorstore==0.1.87 \
 #     rich==15.0.0 treescope==0.1.11 tqdm==4.70.1 markdown-it-py==4.3.0 mdurl==0.1.2 \
 #     pygments==2.20.0 pyyaml==6.0.3 zipp==4.1.2
-#   rm .whl/mujoco_studio-* .whl/pyopengl-*    # not needed to train; saves 12 MB
+#   rm -f .whl/mujoco_studio-* .whl/pyopengl-* .whl/uvloop-*   # not needed to train; about 16 MB
+#   (orbax imports uvloop only if it is there: here a save and restore ran with it hidden; not yet
+#   run so on the GPU; with it the tree came to 67 MiB and was refused)
 # (no matplotlib there: the plots are redrawn here from metrics.jsonl with
 #  mjx_grasp.training.plot_metrics)
 set -u
