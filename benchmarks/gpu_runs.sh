@@ -177,7 +177,7 @@ has nominal_gl && launch nominal_gl "${gl_reward[@]}" \
 #   gl_u10:  batch 512 x 8 minibatches: 64 updates an iteration (as those fine-tunes), of 5,120 samples
 #   gl_mb64: batch 64 x 64 minibatches: 512 updates an iteration, of 640 samples (those fine-tunes'
 #            minibatch and their updates per env step)
-# Neither has run yet: no GPU run happened in the forty-first to fiftieth sessions (README,
+# Neither has run yet: no GPU run happened in the forty-first to fifty-first sessions (README,
 # Run log).
 # On CPU the same data shape at 512 envs (one staggered unroll of each an iteration) never
 # succeeded: seed 0 in 6.23M steps (forty-fourth session), seed 1 in 4.28M (forty-fifth; its
