@@ -160,6 +160,9 @@ has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" "${shape_8x10[@]}
 # 7.86M steps at about 74,500 training steps/s, 0%; the deterministic episode's grip reward 44 ->
 # 67, the gripper still open (README). Its last checkpoint is kept:
 # RUNS=nominal_gl RESUME=benchmarks/results/2026-12-20-h200b goes on from it.
+# Fifty-second session, H100, alone (MEM_SHARE=0.8), S=260: resumed from 7.86M to 13.11M at about
+# 73,000 training steps/s, 0% at 10.49M, the gripper still open (README). Its last checkpoint is
+# kept: RUNS=nominal_gl RESUME=benchmarks/results/2026-12-21-h100 goes on from it.
 # Thirty-seventh session (no GPU came): that checkpoint fine-tuned on CPU with 64 envs and this
 # reward first succeeded 4.09M steps on and held it at 14 of 21 evaluations to +6.03M
 # (benchmarks/results/2026-12-20-cpu-s37/gpu_gl786; README, Run log).
@@ -177,12 +180,12 @@ has nominal_gl && launch nominal_gl "${gl_reward[@]}" \
 #   gl_u10:  batch 512 x 8 minibatches: 64 updates an iteration (as those fine-tunes), of 5,120 samples
 #   gl_mb64: batch 64 x 64 minibatches: 512 updates an iteration, of 640 samples (those fine-tunes'
 #            minibatch and their updates per env step)
-# Neither has run yet: no GPU run happened in the forty-first to fifty-first sessions (README,
-# Run log).
+# Neither has run yet: no GPU run happened in the forty-first to fifty-first sessions, and the
+# fifty-second's one run was nominal_gl alone (README, Run log).
 # On CPU the same data shape at 512 envs (one staggered unroll of each an iteration) never
 # succeeded: seed 0 in 6.23M steps (forty-fourth session), seed 1 in 4.28M (forty-fifth; its
 # gripper closed for a while, then opened again), where the 64-env runs succeeded in two seeds of
-# three. nominal_gl resumed (RUNS=nominal_gl RESUME=benchmarks/results/2026-12-20-h200b, 8 unrolls
+# three. nominal_gl resumed (RUNS=nominal_gl RESUME=benchmarks/results/2026-12-21-h100, 8 unrolls
 # of each env an iteration, as those 64-env runs) is the card's nearer match to them.
 gl_from=("${gl_reward[@]}"
          --init-from "${GL_INIT:-benchmarks/results/2026-12-20-h200b/nominal_gl/checkpoints/000007864320}"
