@@ -163,6 +163,12 @@ has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" "${shape_8x10[@]}
 # Fifty-second session, H100, alone (MEM_SHARE=0.8), S=260: resumed from 7.86M to 13.11M at about
 # 73,000 training steps/s, 0% at 10.49M, the gripper still open (README). Its last checkpoint is
 # kept: RUNS=nominal_gl RESUME=benchmarks/results/2026-12-21-h100 goes on from it.
+# Fifty-third session, H200, alone (MEM_SHARE=0.8), four calls (one fresh machine, three warm; the
+# third and fourth with RESUME_FLAGS="--num_timesteps 90000000", as the saved budget of 40.30M had
+# been reached): 13.11M -> 84.87M at 76,000-83,000 training steps/s, and **100% at 84.87M**, where
+# it stopped at its 95% target (0% at every evaluation before it; CPU replay 10/10). Files, its
+# last checkpoint and policy file in benchmarks/results/2026-12-21-h200/nominal_gl
+# (policies/panda_lift_gpu_nominal.npz; README, Run log).
 # Thirty-seventh session (no GPU came): that checkpoint fine-tuned on CPU with 64 envs and this
 # reward first succeeded 4.09M steps on and held it at 14 of 21 evaluations to +6.03M
 # (benchmarks/results/2026-12-20-cpu-s37/gpu_gl786; README, Run log).
@@ -181,7 +187,7 @@ has nominal_gl && launch nominal_gl "${gl_reward[@]}" \
 #   gl_mb64: batch 64 x 64 minibatches: 512 updates an iteration, of 640 samples (those fine-tunes'
 #            minibatch and their updates per env step)
 # Neither has run yet: no GPU run happened in the forty-first to fifty-first sessions, and the
-# fifty-second's one run was nominal_gl alone (README, Run log).
+# fifty-second's and fifty-third's runs were nominal_gl alone (README, Run log).
 # On CPU the same data shape at 512 envs (one staggered unroll of each an iteration) never
 # succeeded: seed 0 in 6.23M steps (forty-fourth session), seed 1 in 4.28M (forty-fifth; its
 # gripper closed for a while, then opened again), where the 64-env runs succeeded in two seeds of

@@ -129,10 +129,13 @@ def test_mjx_replay_of_a_case_matches_the_cpu_replay(policy_path):
     assert list(mjx["success"]) == [t.success for t in cpu]
 
 
-@pytest.mark.parametrize("policy", [None, "policies/panda_lift_gpu.npz"], ids=["shipped", "gpu"])
+@pytest.mark.parametrize(
+    "policy", [None, "policies/panda_lift_gpu.npz", "policies/panda_lift_gpu_nominal.npz"],
+    ids=["shipped", "gpu", "gpu_nominal"])
 def test_the_committed_policies_lift_the_nominal_cube_in_cpu_mujoco(policy):
     """policies/panda_lift.npz (the default, policies/panda_lift.md) and the GPU-trained
-    policies/panda_lift_gpu.npz (policies/panda_lift_gpu.md), replayed by plain `python eval.py`."""
+    policies/panda_lift_gpu.npz (randomised task) and panda_lift_gpu_nominal.npz (the paper's fixed
+    start; their .md files say how each was trained), replayed by plain `python eval.py`."""
     out = _eval(*(["--policy", policy] if policy else []), "--trials", 1, "--json")
     assert out.returncode == 0, out.stderr
     report = json.loads(out.stdout)
