@@ -167,9 +167,9 @@ has nominal_8x10 && launch nominal_8x10 "${changed_reward[@]}" "${shape_8x10[@]}
 # third and fourth with RESUME_FLAGS="--num_timesteps 90000000", as the saved budget of 40.30M had
 # been reached): 13.11M -> 84.87M at 76,000-83,000 training steps/s (46,800 in the short second
 # call), and **100% at 84.87M**, where it stopped at its 95% target (0% at every evaluation
-# before it; CPU replay 10/10). Files, its last checkpoint and policy file in
-# benchmarks/results/2026-12-21-h200/nominal_gl (policies/panda_lift_gpu_nominal.npz; README,
-# Run log). RESUME=benchmarks/results/2026-12-21-h200 goes on from it (to its 90M budget, or
+# before it; CPU replay 10/10). Files and its last checkpoint in
+# benchmarks/results/2026-12-21-h200/nominal_gl, its export in policies/panda_lift_gpu_nominal.npz
+# (README, Run log). RESUME=benchmarks/results/2026-12-21-h200 goes on from it (to its 90M budget, or
 # RESUME_FLAGS="--num_timesteps N"), until the next evaluation at 95%.
 # Thirty-seventh session (no GPU came): that checkpoint fine-tuned on CPU with 64 envs and this
 # reward first succeeded 4.09M steps on and held it at 14 of 21 evaluations to +6.03M
