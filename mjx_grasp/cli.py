@@ -59,6 +59,7 @@ PPO_HELP = {
     "fresh_value_network": "with --init-from CHECKPOINT: start the value network afresh (a policy file's always is)",
     "init_normaliser_count": "with --init-from: observations its normaliser statistics count as (10**12: fixed; default: a file's 1M, a checkpoint's own)",
     "stagger_episodes": "start each training env's first episode at a random step (envs out of phase)",
+    "scripted_start_fraction": "fraction of training envs that start from states along the scripted grasp's path",
     "target_success": "stop once an evaluation reaches this success rate, e.g. 0.95",
     "cpu_replay_episodes": "at the end, export policy.npz and replay it this many episodes in "
                            "CPU MuJoCo (0: off)",

@@ -79,7 +79,18 @@ class PandaLift(Env):
             choice,
             jp,
         )
-        data = self.reset_data(qpos, choice)
+        return self.state_of(self.reset_data(qpos, choice))
+
+    def data_at(self, qpos: jax.Array, qvel: jax.Array, userdata: jax.Array) -> mjx.Data:
+        """MJX data at a given simulator state and episode memory (e.g. from the CPU twin),
+        kinematics done."""
+        data = mjx.make_data(self.mjx_model).replace(
+            qpos=qpos, qvel=qvel, ctrl=jp.asarray(self.ids.home_ctrl, dtype=jp.float32),
+            userdata=userdata)
+        return mjx.forward(self.mjx_model, data)
+
+    def state_of(self, data: mjx.Data) -> State:
+        """The env state of an episode starting at `data`."""
         metrics = {f"reward/{k}": jp.zeros(()) for k in task.REWARD_TERMS}
         metrics.update(success=jp.zeros(()), success_delta=jp.zeros(()), lifting=jp.zeros(()),
                        grasped=jp.zeros(()))

@@ -16,7 +16,7 @@ import numpy as np
 from mjx_grasp import scene, task
 from mjx_grasp.config import TaskConfig, default_config, override
 from mjx_grasp.policy_file import NumpyPolicy
-from mjx_grasp.replay import CpuTwin
+from mjx_grasp.replay import CpuTwin, CpuTwins
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,29 +77,58 @@ def case_config(policy: NumpyPolicy, case: Case) -> TaskConfig:
         "object_xy_range": (0.0, 0.0), "object_yaw_range": 0.0})
 
 
-def run_trial(twin: CpuTwin, policy: Callable, seed: int, on_step: Callable | None = None) -> Trial:
-    """One episode in the CPU twin under a deterministic policy."""
-    obs = twin.reset(np.random.default_rng(seed))
-    rules = twin.rules
-    first, max_lift, result, t = None, 0.0, None, 0
-    for t in range(twin.config.episode_length):
-        result = twin.step(policy(obs))
-        obs = result.obs
-        if on_step is not None:
-            on_step(twin)
-        max_lift = max(max_lift, float(rules.object_rise(twin.data, np)))
-        if result.success and first is None:
-            first = t
-        if result.done:
+#: Episodes stepped side by side at most (each MjData holds the scene's 4 MiB arena).
+BATCH = 64
+
+
+def run_trials(twins: CpuTwins, policy: Callable, seeds: Sequence[int],
+               on_step: Callable | None = None) -> list[Trial]:
+    """Episodes from `seeds`, one per twin of `twins`, side by side under a deterministic policy.
+    on_step(data) sees the first episode's MjData after each of its steps (e.g. for video)."""
+    n, rules = len(seeds), twins.rules
+    obs = twins.reset(seeds)
+    live = np.ones(n, bool)
+    success, max_lift = np.zeros(n, bool), np.zeros(n)
+    first, steps = [None] * n, np.zeros(n, int)
+    for t in range(twins.config.episode_length):
+        out = twins.step(policy(obs), live)
+        idx = np.flatnonzero(live)
+        obs[idx], success[idx], steps[idx] = out.obs, out.success, t + 1
+        rise = np.reshape(rules.object_rise(out.state, np), (-1,))
+        max_lift[idx] = np.maximum(max_lift[idx], rise)
+        for i in idx[out.success]:
+            first[i] = t if first[i] is None else first[i]
+        if on_step is not None and live[0]:
+            on_step(twins.datas[0])
+        live[idx[out.done]] = False
+        if not live.any():
             break
-    d = float(np.linalg.norm(rules.grip_pos(twin.data) - rules.object_pos(twin.data, np)))
-    return Trial(seed, bool(result.success), first, t + 1, max_lift, d)
+    final = twins.state()
+    dist = np.reshape(np.linalg.norm(rules.grip_pos(final) - rules.object_pos(final, np), axis=-1),
+                      (-1,))
+    return [Trial(int(s), bool(success[i]), first[i], int(steps[i]), float(max_lift[i]),
+                  float(dist[i])) for i, s in enumerate(seeds)]
+
+
+def run_trial(twin: CpuTwins, policy: Callable, seed: int, on_step: Callable | None = None) -> Trial:
+    """One episode in a one-episode twin (CpuTwin) under a deterministic policy."""
+    return run_trials(twin, policy, [seed], on_step)[0]
+
+
+def replay(policy: Callable, config: TaskConfig, seeds: Sequence[int],
+           on_step: Callable | None = None) -> list[Trial]:
+    """Episodes of `config` from `seeds` in CPU MuJoCo, BATCH at a time."""
+    trials: list[Trial] = []
+    for start in range(0, len(seeds), BATCH):
+        chunk = list(seeds[start : start + BATCH])
+        twins = CpuTwins(config, count=len(chunk))
+        trials += run_trials(twins, policy, chunk, on_step if start == 0 else None)
+    return trials
 
 
 def run_case(policy: NumpyPolicy, case: Case, seed: int = 0, on_step=None) -> list[Trial]:
     policy.check_task(task.OBSERVATION_SIZE, task.ACTION_SIZE)
-    twin = CpuTwin(case_config(policy, case))
-    return [run_trial(twin, policy, seed + i, on_step if i == 0 else None) for i in range(case.trials)]
+    return replay(policy, case_config(policy, case), range(seed, seed + case.trials), on_step)
 
 
 def summarize(trials: Sequence[Trial]) -> dict[str, Any]:

@@ -89,3 +89,31 @@ class ScriptedGrasp:
         qdot_now = d.qvel[ids.arm_dof_adr] / rules.velocity_scale
         arm = np.clip(qdot + c.overdrive * (qdot - qdot_now), -1.0, 1.0)
         return np.concatenate([arm, [gripper]]).astype(np.float32)
+
+
+def path_states(task_config, episodes: int = 4, stride: int = 4, seed: int = 0):
+    """States along the scripted grasp's episodes of a task, every `stride` policy steps from the
+    start to the episode's end: approach, closing, lifting, holding. Each episode starts as the
+    task's reset draws it (seeds seed..seed+episodes-1), every object of the task in turn.
+
+    Returns float32 arrays (qpos (S, nq), qvel (S, nv), userdata (S, nuserdata)), the episode
+    memory included, so that a state can be put into the MJX env as it is.
+    """
+    from mjx_grasp.replay import CpuTwin
+
+    twin, expert = CpuTwin(task_config), ScriptedGrasp()
+    qpos, qvel, userdata = [], [], []
+    for e in range(episodes):
+        twin.reset(np.random.default_rng(seed + e))
+        for t in range(twin.config.episode_length):
+            if t % stride == 0:
+                qpos.append(np.array(twin.data.qpos))
+                qvel.append(np.array(twin.data.qvel))
+                userdata.append(np.array(twin.data.userdata))
+            if twin.step(expert(twin)).done:
+                break
+    userdata = np.asarray(userdata, dtype=np.float32)
+    # No success before the episode's first step: its success_delta then sums to the episode's
+    # outcome, as from the task's own start.
+    userdata[:, scene.USERDATA_PREV_SUCCESS] = 0.0
+    return np.asarray(qpos, dtype=np.float32), np.asarray(qvel, dtype=np.float32), userdata

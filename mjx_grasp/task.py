@@ -93,9 +93,9 @@ class TaskRules:
     def ctrl(self, data, action, prev_action, substep, xp):
         """The actuator controls for one physics substep: [7 torques, finger opening]."""
         a = self.interpolated_action(action, prev_action, substep)
-        qvel = data.qvel[self.ids.arm_dof_adr]
+        qvel = data.qvel[..., self.ids.arm_dof_adr]
         tau = self.arm_torque(self.joint_velocity_target(a), qvel, xp)
-        return xp.concatenate([tau, self.finger_target(a)[None]]).astype(xp.float32)
+        return xp.concatenate([tau, self.finger_target(a)[..., None]], axis=-1).astype(xp.float32)
 
     # ---- reset -------------------------------------------------------------------------------
     def initial_qpos(self, joint_u, object_u, yaw_u, choice, xp):
@@ -132,61 +132,77 @@ class TaskRules:
         """Episode memory after a policy step."""
         return xp.concatenate([
             action.astype(xp.float32),
-            userdata[scene.USERDATA_OBJECT_START_Z : scene.USERDATA_OBJECT_START_Z + 1],
-            xp.reshape(success, (1,)).astype(xp.float32),
-            userdata[scene.USERDATA_PREV_SUCCESS + 1 :],
-        ])
+            userdata[..., scene.USERDATA_OBJECT_START_Z : scene.USERDATA_OBJECT_START_Z + 1],
+            xp.asarray(success, dtype=xp.float32)[..., None],
+            userdata[..., scene.USERDATA_PREV_SUCCESS + 1 :],
+        ], axis=-1)
 
     def object_index(self, data, xp):
         """Which of the scene's objects is in play (0 for a one-object scene)."""
-        return data.userdata[scene.USERDATA_OBJECT_INDEX].astype(xp.int32)
+        return data.userdata[..., scene.USERDATA_OBJECT_INDEX].astype(xp.int32)
 
     # ---- reading the state -------------------------------------------------------------------
     def grip_pos(self, data):
-        return data.site_xpos[self.ids.grip_site]
+        return data.site_xpos[..., self.ids.grip_site, :]
 
-    def object_body(self, data, xp):
-        """The body id of the object in play."""
-        return xp.asarray(self.ids.object_bodies)[self.object_index(data, xp)]
+    def object_frame(self, body_values, data, xp):
+        """The object in play's row of a per-body array (..., nbody, k), e.g. xpos or xquat.
+
+        A selection by mask rather than a gather keyed on the object index, so that one code path
+        serves one env (JAX, under vmap) and a batch of envs (NumPy, leading axes)."""
+        if len(self.ids.object_bodies) == 1:
+            return body_values[..., self.ids.object_body, :]
+        rows = body_values[..., self.ids.object_bodies, :]  # (..., K, k)
+        k = self.object_index(data, xp)[..., None]
+        in_play = xp.arange(len(self.ids.object_bodies)) == k  # (..., K)
+        return xp.sum(xp.where(in_play[..., None], rows, 0.0), axis=-2)
 
     def object_pos(self, data, xp):
-        return data.xpos[self.object_body(data, xp)]
+        return self.object_frame(data.xpos, data, xp)
+
+    def object_quat(self, data, xp):
+        return self.object_frame(data.xquat, data, xp)
 
     def object_rise(self, data, xp):
         """How far (m) the object is above its height at the episode's start."""
-        return self.object_pos(data, xp)[2] - data.userdata[scene.USERDATA_OBJECT_START_Z]
+        return self.object_pos(data, xp)[..., 2] - data.userdata[..., scene.USERDATA_OBJECT_START_Z]
 
     def object_tilt(self, data, xp):
         """The angle (rad) between the object's z axis and the world's."""
-        return tilt(data.xquat[self.object_body(data, xp)], xp)
+        return tilt(self.object_quat(data, xp), xp)
 
     def grip_velocity(self, data, xp):
-        """(6,) grip site velocity, linear then angular, world frame."""
+        """(..., 6) grip site velocity, linear then angular, world frame."""
         sd = data.sensordata
-        return xp.concatenate([sd[self.ids.grip_linvel_adr], sd[self.ids.grip_angvel_adr]])
+        return xp.concatenate([sd[..., self.ids.grip_linvel_adr], sd[..., self.ids.grip_angvel_adr]],
+                              axis=-1)
 
     def finger_contacts(self, data, xp):
         """(left touches object, right touches object) as booleans."""
         sd, ids = data.sensordata, self.ids
-        k = self.object_index(data, xp)
-        left = xp.sum(xp.where(ids.left_contact_owner == k, sd[ids.left_contact_adr], 0.0))
-        right = xp.sum(xp.where(ids.right_contact_owner == k, sd[ids.right_contact_adr], 0.0))
-        return left > 0, right > 0
+        left, right = sd[..., ids.left_contact_adr], sd[..., ids.right_contact_adr]
+        if len(ids.object_bodies) > 1:  # only the sensors of the object in play count
+            k = self.object_index(data, xp)[..., None]
+            left = xp.where(ids.left_contact_owner == k, left, 0.0)
+            right = xp.where(ids.right_contact_owner == k, right, 0.0)
+        return xp.sum(left, axis=-1) > 0, xp.sum(right, axis=-1) > 0
 
     def observation(self, data, xp):
         """The 46-number observation (OBSERVATION_LAYOUT). Non-finite entries become 0."""
         ids = self.ids
-        q = data.qpos[ids.arm_qpos_adr]
+        q = data.qpos[..., ids.arm_qpos_adr]
         grip = self.grip_pos(data)
         obj = self.object_pos(data, xp)
+        prev_grip = scene.USERDATA_PREV_ACTION.start + 7
         parts = [
-            xp.cos(q), xp.sin(q), data.qvel[ids.arm_dof_adr], grip, data.xquat[ids.hand_body],
-            data.qpos[ids.finger_qpos_adr], data.qvel[ids.finger_dof_adr],
-            data.sensordata[ids.grip_linvel_adr],
-            data.userdata[scene.USERDATA_PREV_ACTION][7:8],
-            obj, data.xquat[self.object_body(data, xp)], obj - grip,
+            xp.cos(q), xp.sin(q), data.qvel[..., ids.arm_dof_adr], grip,
+            data.xquat[..., ids.hand_body, :],
+            data.qpos[..., ids.finger_qpos_adr], data.qvel[..., ids.finger_dof_adr],
+            data.sensordata[..., ids.grip_linvel_adr],
+            data.userdata[..., prev_grip : prev_grip + 1],
+            obj, self.object_quat(data, xp), obj - grip,
         ]
-        obs = xp.concatenate(parts).astype(xp.float32)
+        obs = xp.concatenate(parts, axis=-1).astype(xp.float32)
         return xp.where(xp.isfinite(obs), obs, 0.0)
 
     # ---- reward, success, termination --------------------------------------------------------
@@ -196,11 +212,11 @@ class TaskRules:
         Also returns the indicators "lifting" (phase), "grasped" (both fingers touch) and "lifted".
         """
         r = self.config.reward
-        d = xp.linalg.norm(self.grip_pos(data) - self.object_pos(data, xp))
+        d = xp.linalg.norm(self.grip_pos(data) - self.object_pos(data, xp), axis=-1)
         r_dist = 1.0 - xp.tanh(r.dist_scale * d)
-        speed = xp.linalg.norm(self.grip_velocity(data, xp))
+        speed = xp.linalg.norm(self.grip_velocity(data, xp), axis=-1)
         r_vel = xp.where(d < r.vel_radius, 1.0 - xp.tanh(speed / r.vel_divisor), 0.0)
-        a_g = action[7]
+        a_g = action[..., 7]
         left, right = self.finger_contacts(data, xp)
         grasped = left & right
         lifting = (d < r.lift_radius) | (grasped & r.grasp_keeps_lifting)
@@ -233,9 +249,9 @@ class TaskRules:
 
     def terminated(self, data, xp):
         """End early on a non-finite state or when the object has left the table."""
-        bad = ~(xp.all(xp.isfinite(data.qpos)) & xp.all(xp.isfinite(data.qvel)))
+        bad = ~(xp.all(xp.isfinite(data.qpos), axis=-1) & xp.all(xp.isfinite(data.qvel), axis=-1))
         pos = self.object_pos(data, xp)
-        x, y, z = pos[0], pos[1], pos[2]
+        x, y, z = pos[..., 0], pos[..., 1], pos[..., 2]
         x0, x1, y0, y1 = scene.TABLE_EXTENT
         off_table = (x < x0) | (x > x1) | (y < y0) | (y > y1) | (z < -0.05)
         return bad | off_table
@@ -255,7 +271,7 @@ def build(config: TaskConfig | None = None, overrides=None):
 def tilt(quat, xp):
     """The angle (rad) between the world's z axis and that of a frame of orientation quat
     (w, x, y, z): its rotated z axis has z component 1 - 2 (x^2 + y^2)."""
-    x, y = quat[1], quat[2]
+    x, y = quat[..., 1], quat[..., 2]
     return xp.arccos(xp.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
 
 

@@ -124,6 +124,12 @@ class PPOConfig:
     # that the envs' fixed-length episodes run out of phase instead of in lockstep, where one
     # iteration's unrolls all cover the same few steps of the episode.
     stagger_episodes: bool = False
+    # Not in the paper: this fraction of the training envs start their episodes from states
+    # along the scripted grasp's path (mjx_grasp.scripted.path_states: approach, closing,
+    # lifting, holding, from the task's own starts) instead of the task's start, so that PPO
+    # meets grasps and lifts early; the policy still learns from its own actions and reward
+    # alone, and evaluations start as the task says. 0: off.
+    scripted_start_fraction: float = 0.0
 
     def env_steps_per_update(self) -> int:
         return self.batch_size * self.unroll_length * self.num_minibatches
@@ -177,6 +183,9 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
         raise ConfigError(f"init_policy_std must be above 0.01, got {ppo.init_policy_std}")
     if ppo.target_success is not None and not 0 < ppo.target_success <= 1:
         raise ConfigError(f"target_success must be in (0, 1], got {ppo.target_success}")
+    if not 0 <= ppo.scripted_start_fraction <= 1:
+        raise ConfigError(f"scripted_start_fraction must be in [0, 1], got "
+                          f"{ppo.scripted_start_fraction}")
     if ppo.cpu_replay_episodes < 0:
         raise ConfigError(f"cpu_replay_episodes must be 0 or more, got {ppo.cpu_replay_episodes}")
     try:
@@ -460,11 +469,13 @@ class CompileTimer:
         self.seconds = 0.0
         self.active = True
         self.programs: dict[str, dict[str, float]] = {}  # XLA compiles by program: count, seconds
+        self.stages = {name.rsplit("/", 1)[-1]: 0.0 for name in self.EVENTS}  # seconds by stage
         jax.monitoring.register_event_duration_secs_listener(self._listen)
 
     def _listen(self, name, duration, fun_name=None, **_):
         if self.active and name in self.EVENTS:
             self.seconds += duration
+            self.stages[name.rsplit("/", 1)[-1]] += duration
             if name == self.EVENTS[-1] and fun_name:
                 entry = self.programs.setdefault(str(fun_name), {"count": 0, "s": 0.0})
                 entry["count"] += 1
@@ -613,6 +624,11 @@ def evals_left(ppo: PPOConfig, start_step: int) -> int:
     Brax spreads num_evals evenly over the steps it is given, so a resumed run given the full count
     would evaluate more densely, with a different (newly compiled) epoch.
     """
+    start_states = None
+    if ppo.scripted_start_fraction > 0:
+        from mjx_grasp import scripted
+
+        start_states = (*scripted.path_states(task_cfg, seed=ppo.seed), ppo.scripted_start_fraction)
     remaining = ppo.num_timesteps - start_step
     return max(1, round(ppo.num_evals * remaining / ppo.num_timesteps))
 
@@ -780,6 +796,11 @@ def train(
         observation_size=env.observation_size, action_size=env.action_size,
         normalize_observations=ppo.normalize_observations, network_factory=factory,
     )
+    start_states = None
+    if ppo.scripted_start_fraction > 0:
+        from mjx_grasp import scripted
+
+        start_states = (*scripted.path_states(task_cfg, seed=ppo.seed), ppo.scripted_start_fraction)
     remaining = ppo.num_timesteps - start_step
     log_every = ppo.log_every_steps or max(ppo.env_steps_per_update(), remaining // 200)
 
@@ -854,7 +875,7 @@ def train(
         learning_rate_schedule_max_lr=ppo.learning_rate_max,
         normalize_observations=ppo.normalize_observations,
         network_factory=factory,
-        wrap_env_fn=wrappers.training_wrap_fn(env, ppo.stagger_episodes),
+        wrap_env_fn=wrappers.training_wrap_fn(env, ppo.stagger_episodes, start_states),
         seed=ppo.seed + start_step,  # a resumed run draws fresh episodes
         # + the evaluation Brax runs before training. Not with several processes: only process 0
         # evaluates, and the others would wait for it at their first collective longer than CPU
@@ -901,6 +922,7 @@ def train(
         "wall_s": wall,
         "compile_s": timer.seconds,
         "compiled": timer.biggest(),
+        "compile_stages": {k: round(v, 2) for k, v in timer.stages.items()},
         "eval_s": last_eval.get("eval/walltime"),
         "train_s": last_eval.get("training/walltime"),
         # Brax's figure: the last epoch's speed alone
@@ -944,12 +966,9 @@ def replay_in_cpu_mujoco(run_dir: Path, task_cfg: TaskConfig, episodes: int, see
     """Export run_dir's newest checkpoint to run_dir/policy.npz and replay the file for `episodes`
     episodes of task_cfg (its start-state randomisation included) in CPU MuJoCo."""
     from mjx_grasp import evaluation, policy_file
-    from mjx_grasp.replay import CpuTwin
-
     path = policy_file.export_run(run_dir, run_dir / "policy.npz")
     policy = policy_file.NumpyPolicy.load(path)
-    twin = CpuTwin(task_cfg)
-    trials = [evaluation.run_trial(twin, policy, seed + i) for i in range(episodes)]
+    trials = evaluation.replay(policy, task_cfg, range(seed, seed + episodes))
     result = evaluation.summarize(trials)
     return {"policy_file": str(path), "env_steps": policy.metadata["training"]["env_steps"],
             "episodes": result["trials"], "successes": result["successes"],

@@ -14,7 +14,7 @@ class VideoError(RuntimeError):
 
 
 class FrameRecorder:
-    """Collects frames from a CPU twin every `every` policy steps, then writes a .gif or .mp4."""
+    """Collects frames of a CPU twin's MjData every `every` policy steps, then writes a .gif or .mp4."""
 
     def __init__(self, config, width: int = 480, height: int = 360, every: int = 5):
         from mjx_grasp import scene
@@ -33,9 +33,9 @@ class FrameRecorder:
         self.frames: list[np.ndarray] = []
         self._count = 0
 
-    def capture(self, twin) -> None:
+    def capture(self, data: mujoco.MjData) -> None:
         if self._count % self.every == 0:
-            self.renderer.update_scene(twin.data, self.camera)
+            self.renderer.update_scene(data, self.camera)
             self.frames.append(self.renderer.render().copy())
         self._count += 1
 

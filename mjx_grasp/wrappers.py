@@ -38,16 +38,44 @@ class StaggeredEpisodes(Wrapper):
         return state
 
 
-def training_wrap_fn(train_env: Env, stagger: bool) -> Callable[..., Any]:
+class StartStates(Wrapper):
+    """Starts a fraction of episodes from given simulator states instead of the task's start.
+
+    Wraps the bare PandaLift (inside Brax's wrappers, whose auto-reset then returns each env to
+    its own first start, so a `fraction` of the envs keep one of these states throughout). The
+    states (e.g. scripted.path_states: along the scripted grasp's path) change only where
+    episodes begin; the policy learns from its own actions and reward alone.
+    """
+
+    def __init__(self, env: Env, qpos, qvel, userdata, fraction: float):
+        super().__init__(env)
+        self.qpos, self.qvel, self.userdata = (jp.asarray(a) for a in (qpos, qvel, userdata))
+        self.fraction = fraction
+
+    def reset(self, rng: jax.Array) -> State:
+        state = self.env.reset(rng)
+        k_use, k_pick = jax.random.split(jax.random.fold_in(rng, 2))
+        i = jax.random.randint(k_pick, (), 0, self.qpos.shape[0])
+        other = self.env.state_of(self.env.data_at(self.qpos[i], self.qvel[i], self.userdata[i]))
+        use = jax.random.uniform(k_use) < self.fraction
+        return jax.tree.map(lambda a, b: jp.where(use, a, b), other, state)
+
+
+def training_wrap_fn(train_env: Env, stagger: bool,
+                     start_states: tuple | None = None) -> Callable[..., Any]:
     """A `wrap_env_fn` for Brax's ppo.train: Brax's wrappers, plus StaggeredEpisodes around
-    `train_env` when `stagger` (evaluation envs keep full episodes)."""
+    `train_env` when `stagger` and StartStates (start_states = (qpos, qvel, userdata, fraction))
+    inside them; evaluation envs keep the task's own full episodes."""
     from brax.envs.wrappers import training as brax_training
 
     def wrap(env, episode_length, action_repeat=1, randomization_fn=None):
+        training_env = env is train_env
+        if training_env and start_states is not None:
+            env = StartStates(env, *start_states)
         wrapped = brax_training.wrap(env, episode_length=episode_length,
                                      action_repeat=action_repeat,
                                      randomization_fn=randomization_fn)
-        if stagger and env is train_env:
+        if stagger and training_env:
             wrapped = StaggeredEpisodes(wrapped, episode_length)
         return wrapped
 

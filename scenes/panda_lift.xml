@@ -7,7 +7,7 @@
 -->
 <mujoco model="panda_lift">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" integrator="Euler" cone="pyramidal">
+  <option timestep="0.002" integrator="Euler" cone="pyramidal" iterations="5" ls_iterations="8">
     <flag eulerdamp="disable"/>
   </option>
   <size memory="2M"/>
