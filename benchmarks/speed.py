@@ -112,7 +112,7 @@ def env_throughput(env, num_envs: int, steps: int) -> dict:
 # ---- (b), (c): training ------------------------------------------------------------------------
 
 TRAIN_RUN = r"""
-import json, sys, time
+import dataclasses, json, sys, time
 from mjx_grasp import training
 from mjx_grasp.config import default_config, override
 try:
@@ -120,7 +120,9 @@ try:
     preset = PRESETS["gpu"]
 except ImportError:  # a baseline tree from before presets existed: its defaults were the GPU's
     preset = {"ppo": {}, "task": {}}
-ppo = override(training.PPOConfig(), {**preset["ppo"], **json.loads(sys.argv[2])})
+known = {f.name for f in dataclasses.fields(training.PPOConfig)}  # a baseline may lack some
+changes = {k: v for k, v in {**preset["ppo"], **json.loads(sys.argv[2])}.items() if k in known}
+ppo = override(training.PPOConfig(), changes)
 config = training.RunConfig(task=override(default_config(), preset["task"]), ppo=ppo)
 result = training.train(sys.argv[1], config, show_progress=False)
 s = result.summary
@@ -213,7 +215,8 @@ def training_parts(iterations: int, timeout: float, extra: dict, baseline: Path 
                "updates_share": round(1 - env_share, 3), "eval_s": first["eval_s"],
                "devices": first["devices"]}
         if baseline is not None:  # another tree's package (e.g. an older commit), same config
-            before = run_training(Path(tmp) / "baseline", Path(tmp) / "cache-baseline", changes,
+            same = {**presets.PRESETS["gpu"]["ppo"], **changes}  # the PPO shape, not its defaults
+            before = run_training(Path(tmp) / "baseline", Path(tmp) / "cache-baseline", same,
                                   timeout, baseline)
             yield {"part": "train_baseline", "tree": str(baseline),
                    "train_steps_per_s": round(before["train_steps_per_s"]),

@@ -65,11 +65,6 @@ PPO_HELP = {
                            "CPU MuJoCo (0: off)",
 }
 
-#: Settings for a CPU-only machine when the user gives none: small enough to start at once.
-CPU_PRESET = {"num_envs": 32, "batch_size": 32, "num_minibatches": 8, "num_eval_envs": 8,
-              "num_timesteps": 2_000_000, "num_evals": 20}
-
-
 class OneLineParser(argparse.ArgumentParser):
     """argparse, but an error is a single line on stderr and exit code 2."""
 
@@ -127,6 +122,9 @@ def train_parser() -> argparse.ArgumentParser:
                              "from a policy file (.npz; its value network starts fresh)")
     parser.add_argument("--config", metavar="FILE", default=None,
                         help='JSON file {"ppo": {...}, "task": {...}}; flags override it')
+    parser.add_argument("--preset", default=None, metavar="NAME",
+                        help="named settings under the flags and --config (mjx_grasp.presets: "
+                             "cpu, gpu, or none; default: gpu on a GPU, cpu otherwise)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     multi = parser.add_argument_group("several hosts (jax.distributed; run one process per host)")
     multi.add_argument("--coordinator", metavar="HOST:PORT", default=None,
@@ -148,9 +146,9 @@ def _read_config_file(prog: str, path: str) -> tuple[dict, dict]:
     except (OSError, ValueError) as err:
         fail(prog, f"config file {path} is not JSON: {err}")
     # A run's own config.json works too: its other keys (start step, versions) are ignored.
-    if not isinstance(data, dict) or not ({"ppo", "task"} & set(data)):
-        fail(prog, f"config file {path} must hold an object with 'ppo' and/or 'task'")
-    return data.get("ppo", {}) or {}, data.get("task", {}) or {}
+    if not isinstance(data, dict) or not ({"ppo", "task", "preset"} & set(data)):
+        fail(prog, f"config file {path} must hold an object with 'ppo', 'task' and/or 'preset'")
+    return data.get("ppo", {}) or {}, data.get("task", {}) or {}, data.get("preset")
 
 
 def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
@@ -177,14 +175,16 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     ppo_over, task_over = _collect(args, ""), _collect(args, "task.")
     for k in list(ppo_over):
         if k.startswith("task.") or k in ("run_dir", "resume", "init_from", "config", "no_progress",
-                                          "coordinator", "num_processes", "process_id"):
+                                          "coordinator", "num_processes", "process_id", "preset"):
             del ppo_over[k]
     if args.coordinator is not None:
         start_distributed(prog, args.coordinator, args.num_processes, args.process_id)
+    preset_name = args.preset
     if args.config:
-        file_ppo, file_task = _read_config_file(prog, args.config)
+        file_ppo, file_task, file_preset = _read_config_file(prog, args.config)
         ppo_over = {**_flatten(file_ppo), **ppo_over}
         task_over = {**_flatten(file_task), **task_over}
+        preset_name = preset_name or file_preset
     if args.resume and args.init_from:
         fail(prog, "--resume and --init-from cannot be combined")
     try:
@@ -201,19 +201,21 @@ def train_main(argv: Sequence[str] | None = None) -> int:
 
             from mjx_grasp.config import default_config
 
-            preset = {}
-            if jax.default_backend() == "cpu":
-                preset = {k: v for k, v in CPU_PRESET.items() if k not in ppo_over}
-                ppo_over = {**preset, **ppo_over}
+            from mjx_grasp import presets
+
+            preset_name = preset_name or ("cpu" if jax.default_backend() == "cpu" else "gpu")
+            chosen = presets.preset(preset_name)
+            ppo_over = {**chosen["ppo"], **ppo_over}
+            task_over = {**chosen["task"], **task_over}
             base = training.RunConfig(task=default_config(), ppo=training.PPOConfig())
             config = training.run_config_from_overrides(base, ppo_over, task_over)
             run_dir = Path(args.run_dir or _default_run_dir())
             config, start, restore = training.prepare_run(run_dir, config, init_from=args.init_from)
     except (training.ConfigError, ValueError) as err:
         fail(prog, str(err))
-    if not args.resume and preset:
-        print("train.py: no GPU found; CPU settings for what you did not set: "
-              + ", ".join(f"{k}={v}" for k, v in preset.items()), file=sys.stderr)
+    if not args.resume and preset_name != "none":
+        print(f"train.py: preset {preset_name!r} for what you did not set (mjx_grasp/presets.py)",
+              file=sys.stderr)
     print(f"train.py: run directory {run_dir}", file=sys.stderr)
     stop_on_sigterm(run_dir)
     try:
@@ -345,7 +347,7 @@ def export_main(argv: Sequence[str]) -> int:
     from mjx_grasp import policy_file, training
 
     try:
-        path = policy_file.export_run(args.run, args.output, best=args.best)
+        path = training.export_run(args.run, args.output, best=args.best)
     except (training.ConfigError, policy_file.PolicyFileError, ValueError) as err:
         fail(parser.prog, str(err))
     print(f"wrote {path}")

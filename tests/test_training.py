@@ -107,7 +107,7 @@ def test_resume_continues_the_step_count(tiny_run, tmp_path):
     assert json.loads((run_dir / f"summary-from-{first.final_step}.json").read_text())[
         "final_step"] == result.final_step
     for step, leg_start in ((first.final_step, 0), (result.final_step, first.final_step)):
-        path = policy_file.export_run(run_dir / "checkpoints" / f"{step:012d}", tmp_path / "p.npz")
+        path = training.export_run(run_dir / "checkpoints" / f"{step:012d}", tmp_path / "p.npz")
         assert NumpyPolicy.load(path).metadata["training"]["summary"]["start_step"] == leg_start
 
 

@@ -1,0 +1,404 @@
+"""train(): Brax PPO on PandaLift, writing one run directory (training.rundir says what it holds)."""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import json
+import os
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+
+from mjx_grasp import compat
+from mjx_grasp.config import TaskConfig
+from mjx_grasp.training import finetune
+from mjx_grasp.training.config import (
+    ConfigError, PPOConfig, RunConfig, evals_left, run_config_from_overrides, validate, with_budget)
+from mjx_grasp.training.networks import network_factory
+from mjx_grasp.training.progress import CompileTimer, RunLogger
+from mjx_grasp.training.rundir import (
+    best_checkpoint, checkpoint_dir, latest_checkpoint, leg_summary_name, load_run_config,
+    read_summary)
+
+#: PPOConfig fields that train() hands to Brax itself (the others pass by name, unchanged).
+SET_HERE = ("num_timesteps", "seed", "num_evals", "learning_rate_schedule", "learning_rate_min",
+            "learning_rate_max", "devices")
+
+
+class _TargetReached(Exception):
+    pass
+
+
+_stop_requested = threading.Event()
+
+
+def request_stop() -> None:
+    """Ask the running (or next) train() to end after the epoch in flight, its checkpoint saved.
+
+    For a SIGTERM handler: an exception raised at an arbitrary point can land inside one of the
+    host callbacks that Brax's jitted epoch makes, where XLA turns it into a runtime error and the
+    run ends without its summary. The request is acted on between epochs instead.
+    """
+    _stop_requested.set()
+
+
+def stop_requested() -> bool:
+    return _stop_requested.is_set()
+
+
+def enable_compile_cache() -> str | None:
+    """JAX's persistent compilation cache, so a resumed or repeated run skips most compiling.
+
+    Directory: $MJX_GRASP_COMPILE_CACHE, else ~/.cache/mjx_grasp/jax; "off" disables it. A cache
+    directory the user set for JAX (JAX_COMPILATION_CACHE_DIR) is left as it is.
+    """
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR") or jax.config.jax_compilation_cache_dir:
+        return jax.config.jax_compilation_cache_dir
+    path = os.environ.get("MJX_GRASP_COMPILE_CACHE",
+                          os.path.join(os.path.expanduser("~"), ".cache", "mjx_grasp", "jax"))
+    if path.lower() == "off":
+        return None
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return path
+
+
+@dataclasses.dataclass
+class TrainResult:
+    run_dir: Path
+    final_step: int
+    final_checkpoint: Path | None
+    summary: dict[str, Any]
+    params: Any = None
+    make_policy: Any = None
+
+
+def _resumed_config(run_dir: Path, num_timesteps: Any) -> tuple[RunConfig, int, Path]:
+    config, _ = load_run_config(run_dir)
+    if num_timesteps is not None:
+        budget = run_config_from_overrides(config, {"num_timesteps": num_timesteps}, {})
+        config = dataclasses.replace(config, ppo=with_budget(config.ppo, budget.ppo.num_timesteps))
+    restore = latest_checkpoint(run_dir)
+    if restore is None:
+        raise ConfigError(f"{run_dir} has no checkpoint to resume from")
+    return config, int(restore.name), restore
+
+
+def _fine_tune_start(init_from: str | Path | None) -> Path | None:
+    if init_from is None:
+        return None
+    if str(init_from).endswith(".npz"):
+        return Path(os.path.abspath(init_from))  # a policy file: checked in prepare_run
+    restore = latest_checkpoint(init_from)
+    if restore is None:
+        raise ConfigError(f"no Brax checkpoint found at {init_from}")
+    return restore
+
+
+def prepare_run(run_dir: str | Path, config: RunConfig | None = None, resume: bool = False,
+                init_from: str | Path | None = None,
+                num_timesteps: Any = None) -> tuple[RunConfig, int, Path | None]:
+    """Check everything that can be checked before compiling (settings, devices, objects) and
+    before anything is written: returns (config, start step, checkpoint to restore). Raises
+    ConfigError with a one-line message. num_timesteps (on resume only, as given on the command
+    line): the run's new step budget, with_budget's evaluations."""
+    from mjx_grasp import scene
+
+    run_dir = Path(run_dir)
+    if resume:
+        config, start_step, restore = _resumed_config(run_dir, num_timesteps)
+    else:
+        config, start_step = config or RunConfig(), 0
+        # (Under jax.distributed only the first process owns the directory.)
+        if (run_dir / "config.json").exists() and jax.process_index() == 0:
+            raise ConfigError(f"{run_dir} already holds a run: use --resume, or another --run-dir")
+        restore = _fine_tune_start(init_from)
+    validate(config.ppo, config.task, jax.local_device_count(), jax.process_count())
+    try:  # the object choice, checked by building the scene once
+        scene.load_model(config.task.object, config.task.object_xml, objects=config.task.objects)
+    except scene.SceneError as err:
+        raise ConfigError(str(err)) from None
+    if restore is not None and restore.suffix == ".npz":
+        finetune.policy_file_params(restore, config.ppo)
+    if not resume and restore is None:
+        for name, what in (("init_policy_std", "policy's std"),
+                           ("init_normaliser_count", "normaliser"),
+                           ("fresh_value_network", "value network")):
+            if getattr(config.ppo, name) not in (None, False):
+                raise ConfigError(f"{name} sets how a fine-tune's {what} starts: it needs "
+                                  f"--init-from")
+    if start_step >= config.ppo.num_timesteps:
+        raise ConfigError(f"{run_dir} already reached {start_step} of "
+                          f"{config.ppo.num_timesteps} steps: raise --num_timesteps to go on")
+    return config, start_step, restore
+
+
+def _write_config(run_dir: Path, config: RunConfig, start_step: int, restore: Path | None,
+                  resume: bool, new_budget: bool, lead: bool) -> dict[str, Any]:
+    """config.json for a new run; resume-N.json for a resumed leg (and config.json's new budget)."""
+    devices = jax.local_devices()[: config.ppo.devices or jax.local_device_count()]
+    meta = {"task": config.task.to_dict(), "ppo": dataclasses.asdict(config.ppo),
+            "start_step": start_step, "restored_from": str(restore) if restore else None,
+            "resumed": resume, "jax": jax.__version__,
+            "devices": [str(d.device_kind) for d in devices], "platform": devices[0].platform,
+            "processes": jax.process_count()}
+    text = json.dumps(meta, indent=2, sort_keys=True)
+    if not resume:
+        (run_dir / "config.json").write_text(text)
+        return meta
+    (run_dir / f"resume-{start_step}.json").write_text(text)
+    if new_budget and lead:  # the new budget is the run's from now on
+        _, saved = load_run_config(run_dir)
+        saved["ppo"] = meta["ppo"]
+        (run_dir / "config.json").write_text(json.dumps(saved, indent=2, sort_keys=True))
+    return meta
+
+
+class _Callbacks:
+    """Brax's progress_fn and policy_params_fn: logging, milestones, the target, checkpoints."""
+
+    def __init__(self, run_dir: Path, ppo: PPOConfig, task_cfg: TaskConfig, start_step: int,
+                 net_config, logger: RunLogger, timer: CompileTimer, lead: bool):
+        self.run_dir, self.ppo, self.task_cfg, self.start_step = run_dir, ppo, task_cfg, start_step
+        self.net_config, self.logger, self.timer, self.lead = net_config, logger, timer, lead
+        self.last_ckpt: Path | None = None
+        self.last_step = start_step
+        self.reached: dict[str, dict[str, float]] = {}
+        self.wall_start = time.time()
+
+    def progress(self, step, metrics) -> None:
+        kind = "eval" if any(k.startswith("eval/") for k in metrics) else "train"
+        record = self.logger.log(kind, step, metrics)
+        success = record.get("eval/episode_success_delta") if kind == "eval" else None
+        if success is None:
+            return
+        for level in (0.5, 0.9, 0.95, 1.0):
+            if success >= level and str(level) not in self.reached:
+                self.reached[str(level)] = {"step": record["step"],
+                                            "wall_s": time.time() - self.wall_start,
+                                            "compile_s": self.timer.seconds}
+        target = self.ppo.target_success
+        if target is not None and success >= target and record["step"] > self.start_step:
+            raise _TargetReached
+
+    def params(self, step, make_policy, params) -> None:
+        from brax.training.agents.ppo import checkpoint as ppo_checkpoint
+
+        total = self.start_step + int(step)
+        self.last_step = total
+        if int(step) == 0 or not self.lead:
+            return  # the start: nothing learned yet (or the restored params, already on disk)
+        if jax.process_count() > 1:
+            # orbax's save waits for every process, but Brax calls this on process 0 only: write
+            # the policy file (plain NumPy) instead of a resumable checkpoint.
+            from mjx_grasp import policy_file
+
+            policy_file.export_params(self.run_dir / "policy.npz", params, self.task_cfg,
+                                      training={"env_steps": total,
+                                                "processes": jax.process_count()},
+                                      action_rule=self.ppo.eval_action_rule,
+                                      obs_std_floor=self.ppo.obs_std_floor,
+                                      obs_clip=self.ppo.obs_clip)
+        else:
+            ppo_checkpoint.save(checkpoint_dir(self.run_dir), total, params, self.net_config)
+            self.last_ckpt = checkpoint_dir(self.run_dir) / f"{total:012d}"
+        if stop_requested():
+            raise KeyboardInterrupt  # after the save, before this epoch's evaluation
+
+
+def _start_states(ppo: PPOConfig, task_cfg: TaskConfig):
+    if ppo.scripted_start_fraction <= 0:
+        return None
+    from mjx_grasp import scripted
+
+    return (*scripted.path_states(task_cfg, seed=ppo.seed), ppo.scripted_start_fraction)
+
+
+def _restore_arguments(ppo: PPOConfig, restore: Path | None, resume: bool) -> dict[str, Any]:
+    """How Brax starts: afresh, from a checkpoint (a resume, a fine-tune), or from a policy file."""
+    from_file = restore is not None and restore.suffix == ".npz"
+    fine_tune = restore is not None and not (from_file or resume)  # another run's checkpoint
+    # a fine-tune whose normaliser or std start changed (a resume restores its own unchanged)
+    changed = fine_tune and (ppo.init_normaliser_count, ppo.init_policy_std) != (None, None)
+    if from_file:  # a policy file has no value network: the value params start fresh
+        params = (*finetune.policy_file_params(restore, ppo), None)
+    else:
+        params = finetune.checkpoint_params(restore, ppo) if changed else None
+    return {"restore_checkpoint_path": str(restore) if restore and not (from_file or changed)
+            else None,
+            "restore_params": params,
+            "restore_value_fn": not (from_file or (fine_tune and ppo.fresh_value_network))}
+
+
+def brax_arguments(ppo: PPOConfig, task_cfg: TaskConfig, start_step: int) -> dict[str, Any]:
+    """The arguments of Brax's ppo.train that come from the config: PPOConfig's fields of the same
+    name as they are, and those SET_HERE, which need the run's start step or a translation."""
+    from brax.training.agents.ppo import train as ppo_train
+
+    brax_names = set(inspect.signature(ppo_train.train).parameters)
+    same = {f.name for f in dataclasses.fields(PPOConfig)} & brax_names - set(SET_HERE)
+    schedule = None if ppo.learning_rate_schedule == "none" else ppo.learning_rate_schedule.upper()
+    return {name: getattr(ppo, name) for name in sorted(same)} | {
+        "num_timesteps": ppo.num_timesteps - start_step,
+        "seed": ppo.seed + start_step,  # a resumed run draws fresh episodes
+        # + the evaluation Brax runs before training. Not with several processes: only process 0
+        # evaluates, and the others would wait for it at their first collective longer than CPU
+        # (gloo) collectives allow (30 s).
+        "num_evals": evals_left(ppo, start_step) + (1 if jax.process_count() == 1 else 0),
+        "run_evals": jax.process_count() == 1,
+        "episode_length": task_cfg.episode_length,
+        "max_devices_per_host": ppo.devices,
+        "learning_rate_schedule": schedule,
+        "learning_rate_schedule_min_lr": ppo.learning_rate_min,
+        "learning_rate_schedule_max_lr": ppo.learning_rate_max,
+        "log_training_metrics": True,
+        "training_metrics_steps": ppo.log_every_steps or max(
+            ppo.env_steps_per_update(), (ppo.num_timesteps - start_step) // 200),
+    }
+
+
+def _leg_record(calls: _Callbacks, logger: RunLogger, timer: CompileTimer, wall: float,
+                stopped_early: bool, interrupted: bool, meta: dict) -> dict[str, Any]:
+    start_step = calls.start_step
+    evals = [r for r in logger.records if r["kind"] == "eval" and r["step"] >= start_step]
+    last = evals[-1] if evals else {}
+    return {
+        "start_step": start_step, "final_step": calls.last_step,
+        "stopped_at_target": stopped_early, "interrupted": interrupted,
+        "wall_s": wall, "compile_s": timer.seconds, "compiled": timer.biggest(),
+        "compile_stages": {k: round(v, 2) for k, v in timer.stages.items()},
+        "eval_s": last.get("eval/walltime"), "train_s": last.get("training/walltime"),
+        "train_steps_per_s": last.get("training/sps"),  # Brax's: the last epoch's speed alone
+        # the leg's steps to its last evaluation over its training time (Brax's, which counts
+        # compiling the training epoch once)
+        "mean_train_steps_per_s": mean_training_speed(last, start_step),
+        "final_success": last.get("eval/episode_success_delta"),
+        "final_eval_reward": last.get("eval/episode_reward"),
+        "success_reached": calls.reached, "devices": meta["devices"],
+        "processes": meta["processes"], "num_envs": meta["ppo"]["num_envs"],
+    }
+
+
+def run_summary(run_dir: Path, leg: dict[str, Any]) -> dict[str, Any]:
+    """summary.json: the run as a whole (its newest leg's figures, times summed over its legs,
+    each success level's first time, the best evaluated checkpoint), its legs listed inside."""
+    earlier = (read_summary(run_dir) or {}).get("legs", []) if leg["start_step"] else []
+    legs = [old for old in earlier if old["start_step"] < leg["start_step"]] + [leg]
+    reached: dict[str, Any] = {}
+    for part in legs:
+        for level, when in part.get("success_reached", {}).items():
+            reached.setdefault(level, when)
+    train_s = sum(part.get("train_s") or 0.0 for part in legs)
+    steps = sum(part["final_step"] - part["start_step"] for part in legs)
+    best = best_checkpoint(run_dir)
+    return {**leg, "start_step": 0, "wall_s": sum(part["wall_s"] for part in legs),
+            "compile_s": sum(part["compile_s"] for part in legs), "success_reached": reached,
+            "mean_train_steps_per_s": (leg["mean_train_steps_per_s"] if len(legs) == 1
+                                       else steps / train_s if train_s else None),
+            "best_eval": None if best is None else {"step": best[0], "success": best[1],
+                                                    "checkpoint": str(best[2])},
+            "legs": legs}
+
+
+def _write_summaries(run_dir: Path, leg: dict[str, Any], resume: bool) -> dict[str, Any]:
+    if resume:
+        (run_dir / leg_summary_name(leg["start_step"])).write_text(json.dumps(leg, indent=2))
+    summary = run_summary(run_dir, leg)
+    (run_dir / leg_summary_name(None)).write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = False,
+          init_from: str | Path | None = None, show_progress: bool = True,
+          num_timesteps: Any = None) -> TrainResult:
+    """Train (or resume, or fine-tune) PandaLift with Brax PPO, writing everything to run_dir.
+
+    resume: continue run_dir from its newest checkpoint with its saved config; the step count
+      carries on. num_timesteps (with resume): a new step budget, saved in its config.json once
+      prepare_run's checks have passed. init_from: start a new run from the params of a
+      checkpoint or a policy file (fine-tuning).
+      Brax restores the observation normaliser and the policy and value params, not the optimiser
+      state (brax#655): Adam's moments start from zero again in both cases.
+    """
+    run_dir = Path(os.path.abspath(run_dir))  # orbax saves to absolute paths only
+    config, start_step, restore = prepare_run(run_dir, config, resume, init_from, num_timesteps)
+    ppo, task_cfg = config.ppo, config.task
+    # With several processes (jax.distributed), the first one writes the run's files; Brax runs the
+    # evaluations and callbacks there too.
+    lead = jax.process_index() == 0
+    jax.config.update("jax_default_matmul_precision", ppo.matmul_precision)
+    enable_compile_cache()
+    from mjx_grasp import wrappers
+    from mjx_grasp.env import PandaLift
+
+    compat.patch_brax()
+    from brax.training.agents.ppo import checkpoint as ppo_checkpoint
+    from brax.training.agents.ppo import train as ppo_train
+
+    if not lead:
+        run_dir = run_dir / f"process-{jax.process_index()}"  # its own training-metric log only
+    checkpoint_dir(run_dir).mkdir(parents=True, exist_ok=True)
+    meta = _write_config(run_dir, config, start_step, restore, resume, num_timesteps is not None,
+                         lead)
+    env, eval_env = PandaLift(task_cfg), PandaLift(task_cfg)
+    factory = network_factory(ppo)
+    net_config = ppo_checkpoint.network_config(
+        observation_size=env.observation_size, action_size=env.action_size,
+        normalize_observations=ppo.normalize_observations, network_factory=factory)
+    logger = RunLogger(run_dir, ppo.num_timesteps, start_step, show_progress and lead)
+    timer = CompileTimer()
+    calls = _Callbacks(run_dir, ppo, task_cfg, start_step, net_config, logger, timer, lead)
+    stopped_early = interrupted = False
+    make_policy = params = None
+    try:
+        make_policy, params, _ = ppo_train.train(
+            environment=env, eval_env=eval_env, network_factory=factory,
+            wrap_env_fn=wrappers.training_wrap_fn(env, ppo.stagger_episodes,
+                                                  _start_states(ppo, task_cfg)),
+            progress_fn=calls.progress, policy_params_fn=calls.params,
+            **brax_arguments(ppo, task_cfg, start_step), **_restore_arguments(ppo, restore, resume))
+    except _TargetReached:
+        stopped_early = True
+    except KeyboardInterrupt:  # Ctrl-C, or a stop request (train.py's SIGTERM handler)
+        interrupted = True
+    finally:
+        _stop_requested.clear()
+        timer.active = False
+        logger.close()
+    leg = _leg_record(calls, logger, timer, time.time() - calls.wall_start, stopped_early,
+                      interrupted, meta)
+    summary = _write_summaries(run_dir, leg, resume)
+    if interrupted:
+        raise KeyboardInterrupt
+    if lead and ppo.cpu_replay_episodes and calls.last_ckpt is not None:
+        summary["cpu_replay"] = replay_in_cpu_mujoco(run_dir, task_cfg, ppo.cpu_replay_episodes,
+                                                     ppo.seed)
+        (run_dir / leg_summary_name(None)).write_text(json.dumps(summary, indent=2))
+    return TrainResult(run_dir, calls.last_step, calls.last_ckpt, summary, params, make_policy)
+
+
+def mean_training_speed(last_eval: dict, start_step: int) -> float | None:
+    """Env steps a second of training over a leg: its steps to `last_eval` (an eval record, step
+    counted from the run's start) over Brax's cumulative training time at that evaluation."""
+    seconds = last_eval.get("training/walltime")
+    if not seconds:  # no evaluation after training began
+        return None
+    return (last_eval["step"] - start_step) / seconds
+
+
+def replay_in_cpu_mujoco(run_dir: Path, task_cfg: TaskConfig, episodes: int, seed: int = 0) -> dict:
+    """Export run_dir's newest checkpoint to run_dir/policy.npz and replay the file for `episodes`
+    episodes of task_cfg (its start-state randomisation included) in CPU MuJoCo."""
+    from mjx_grasp import evaluation, policy_file
+    from mjx_grasp.training.export import export_run
+
+    path = export_run(run_dir, run_dir / "policy.npz")
+    policy = policy_file.NumpyPolicy.load(path)
+    result = evaluation.summarize(evaluation.replay(policy, task_cfg, range(seed, seed + episodes)))
+    return {"policy_file": str(path), "env_steps": policy.metadata["training"]["env_steps"],
+            "episodes": result["trials"], "successes": result["successes"],
+            "success_rate": result["success_rate"]}
