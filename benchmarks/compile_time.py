@@ -11,6 +11,7 @@ sharding type differs from the first call's on jax >= 0.10, so its episode scan 
 
 from __future__ import annotations
 
+
 import argparse
 import json
 import os
@@ -23,6 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 RUN = """
 import json, sys
+from mjx_grasp import runtime
+runtime.configure()
 from brax.training import acting
 if sys.argv[1] == "brax":
     acting.Evaluator.compiles_once = True  # compat.patch_brax then leaves Brax's evaluator in place

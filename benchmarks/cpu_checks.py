@@ -14,6 +14,10 @@ Each count is successful episodes (deterministic policy, seeds as named):
   cube_y+-14_+16                 the cube at y +14, -14, +16 cm, beyond the training range (of 3)
 """
 
+from mjx_grasp import runtime
+
+runtime.configure()
+
 import argparse
 import json
 

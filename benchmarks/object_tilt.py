@@ -14,6 +14,10 @@ as MJX's capsule-cylinder routine does with one.
 
 from __future__ import annotations
 
+from mjx_grasp import runtime
+
+runtime.configure()
+
 import argparse
 
 import mujoco

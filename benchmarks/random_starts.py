@@ -12,6 +12,10 @@ any file trained on another task). One JSON line a file, printed as each file fi
 
 from __future__ import annotations
 
+from mjx_grasp import runtime
+
+runtime.configure()
+
 import argparse
 import dataclasses
 import json

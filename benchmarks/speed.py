@@ -42,9 +42,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mjx_grasp import xla  # noqa: E402
+from mjx_grasp import runtime  # noqa: E402
 
-xla.configure_for_cpu()
+runtime.configure()
 
 import jax  # noqa: E402
 import mujoco  # noqa: E402
@@ -113,6 +113,11 @@ def env_throughput(env, num_envs: int, steps: int) -> dict:
 
 TRAIN_RUN = r"""
 import dataclasses, json, sys, time
+try:
+    from mjx_grasp import runtime
+    runtime.configure()
+except ImportError:  # a baseline tree from before runtime existed configured itself on import
+    pass
 from mjx_grasp import training
 from mjx_grasp.config import default_config, override
 try:

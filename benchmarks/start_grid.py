@@ -7,6 +7,10 @@ The grid: the four Table I objects x 7 object offsets (the nominal place, (+-6, 
 file, so that files compare start for start. Prints one JSON line per file.
 """
 
+from mjx_grasp import runtime
+
+runtime.configure()
+
 import argparse
 import json
 

@@ -11,6 +11,10 @@ slice: mean V, mean G, mean and mean absolute V - G, their correlation, mean rew
 A diagnostic for fine-tunes (README, Run log): is the value network they start from accurate?
 """
 
+from mjx_grasp import runtime
+
+runtime.configure()
+
 import argparse
 
 import numpy as np

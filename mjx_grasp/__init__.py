@@ -1,31 +1,24 @@
 """mjx_grasp: train a Franka Panda to grasp and lift in MuJoCo MJX with Brax PPO, replay on CPU.
 
-The MJX side (PandaLift) is imported lazily so that replaying a policy needs no JAX.
+Everything is imported lazily, so that replaying a policy needs no JAX and importing the package
+changes nothing of the process: an entry point calls `mjx_grasp.runtime.configure()` first.
 """
 
-import os
-
-# mujoco picks its OpenGL backend when it is first imported; EGL renders offscreen without a
-# display (eval.py --video). A user's own MUJOCO_GL wins.
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from mjx_grasp.config import RewardConfig, TaskConfig, default_config, override
-from mjx_grasp.scene import OBJECTS, SceneError
 
 __all__ = [
-    "CpuTwin", "NumpyPolicy", "OBJECTS", "PandaLift", "RewardConfig", "SceneError", "TaskConfig",
-    "default_config", "override",
+    "CpuTwin", "CpuTwins", "NumpyPolicy", "OBJECTS", "PandaLift", "RewardConfig", "SceneError",
+    "TaskConfig", "default_config", "override",
 ]
+
+_LAZY = {"PandaLift": "mjx_grasp.env", "CpuTwin": "mjx_grasp.replay", "CpuTwins": "mjx_grasp.replay",
+         "NumpyPolicy": "mjx_grasp.policy_file", "OBJECTS": "mjx_grasp.scene",
+         "SceneError": "mjx_grasp.scene"}
 
 
 def __getattr__(name):
-    if name == "PandaLift":
-        from mjx_grasp.env import PandaLift
-        return PandaLift
-    if name == "CpuTwin":
-        from mjx_grasp.replay import CpuTwin
-        return CpuTwin
-    if name == "NumpyPolicy":
-        from mjx_grasp.policy_file import NumpyPolicy
-        return NumpyPolicy
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(name)

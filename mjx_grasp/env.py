@@ -7,24 +7,14 @@ CPU twin (replay.py).
 
 from __future__ import annotations
 
-import contextlib
-import io
 from typing import Any, Mapping
 
-from mjx_grasp import xla
+import jax
+import jax.numpy as jp
+from brax.envs.base import Env, State
+from mujoco import mjx
 
-xla.configure_for_cpu()
-
-import jax  # noqa: E402  (after the XLA flags are set)
-import jax.numpy as jp  # noqa: E402
-
-# mujoco.mjx prints "Failed to import warp" to stdout when its optional Warp backend is absent:
-# that would land in eval.py's tables and JSON.
-with contextlib.redirect_stdout(io.StringIO()):
-    from mujoco import mjx  # noqa: E402
-    from brax.envs.base import Env, State  # noqa: E402
-
-from mjx_grasp import scene, task  # noqa: E402
+from mjx_grasp import scene, task, xla
 from mjx_grasp.config import TaskConfig
 
 
@@ -38,6 +28,7 @@ class PandaLift(Env):
     """
 
     def __init__(self, config: TaskConfig | None = None, overrides: Mapping[str, Any] | None = None):
+        xla.warn_if_slow_on_cpu()
         self.config, self.mj_model, self.ids, self.rules = task.build(config, overrides)
         self.mjx_model = mjx.put_model(self.mj_model)
 

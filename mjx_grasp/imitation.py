@@ -35,20 +35,39 @@ TRAINING_STARTS = {"objects": ("cube", "small_cube", "cylinder", "screwdriver"),
 FILE_STD = 0.05
 
 
+def _option(default, help: str):
+    return dataclasses.field(default=default, metadata={"help": help})
+
+
 @dataclasses.dataclass(frozen=True)
 class ImitationConfig:
-    iterations: int = 12  # DAgger iterations after the first fit to the scripted grasp's own episodes
-    episodes: int = 40  # episodes rolled out per iteration (the first: twice, half with noise)
-    expert_noise: float = 0.3  # std of the noise on the arm actions in the noisy first episodes
-    first_fit_steps: int = 6000  # Adam steps of the first fit, then fit_steps each iteration
-    fit_steps: int = 4000
-    first_learning_rate: float = 1e-3  # cosine-decayed to 5% over each fit
-    learning_rate: float = 5e-4
-    minibatch: int = 2048
-    gripper_weight: float = 3.0  # the gripper action's weight in the loss (the arm's: 1)
-    hidden_layer_sizes: tuple[int, ...] = (64, 64)
-    seed: int = 0
-    workers: int = 2  # rollout processes
+    iterations: int = _option(12, "DAgger iterations after the first fit to the scripted grasp's "
+                                  "own episodes")
+    episodes: int = _option(40, "episodes rolled out per iteration (the first: twice, half with "
+                                "noise)")
+    expert_noise: float = _option(0.3, "std of the noise on the scripted grasp's arm actions in "
+                                       "its noisy episodes")
+    first_fit_steps: int = _option(6000, "Adam steps of the first fit")
+    fit_steps: int = _option(4000, "Adam steps of each later fit")
+    first_learning_rate: float = _option(1e-3, "learning rate of the first fit (cosine-decayed "
+                                               "to 5% over each fit)")
+    learning_rate: float = _option(5e-4, "learning rate of the later fits")
+    minibatch: int = _option(2048, "samples per Adam step")
+    gripper_weight: float = _option(3.0, "weight of the gripper action in the loss (the arm's: 1)")
+    hidden_layer_sizes: tuple[int, ...] = _option((64, 64), "policy MLP hidden sizes, e.g. 64,64")
+    seed: int = _option(0, "random seed (start states, initial weights, minibatches)")
+    workers: int = _option(2, "rollout processes")
+
+
+def check(config: ImitationConfig) -> None:
+    """ValueError (one line) for settings DAgger cannot run with."""
+    if config.iterations < 0:
+        raise ValueError("--iterations must be >= 0")
+    for name in ("episodes", "first_fit_steps", "fit_steps", "minibatch", "workers"):
+        if getattr(config, name) <= 0:
+            raise ValueError(f"--{name} must be > 0")
+    if not config.hidden_layer_sizes or min(config.hidden_layer_sizes) <= 0:
+        raise ValueError("--hidden_layer_sizes needs positive sizes, e.g. 64,64")
 
 
 # ---- the network in NumPy -------------------------------------------------------------------------

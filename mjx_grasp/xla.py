@@ -4,13 +4,14 @@ XLA's CPU fusion emitters make MJX's programs 100-200x slower to run and several
 compile (measured on this project's scene: see the README). `configure_for_cpu()` appends
 `--xla_cpu_use_fusion_emitters=false` to the user's XLA_FLAGS (never replacing them) when JAX will
 run on the CPU. XLA reads the variable when its first backend starts, so call this before the first
-JAX computation; importing mjx_grasp.env does.
+JAX computation: mjx_grasp.runtime.configure() does, and the entry points call that first.
 """
 
 from __future__ import annotations
 
 import glob
 import os
+import warnings
 
 CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
 
@@ -40,3 +41,12 @@ def configure_for_cpu() -> bool:
         return False
     os.environ["XLA_FLAGS"] = f"{flags} {CPU_FLAG}".strip()
     return True
+
+
+def warn_if_slow_on_cpu() -> None:
+    """A warning when MJX is about to run on a CPU without the flag (about 100x slower)."""
+    import jax
+
+    if jax.default_backend() == "cpu" and CPU_FLAG not in os.environ.get("XLA_FLAGS", ""):
+        warnings.warn(f"MJX on a CPU without XLA_FLAGS={CPU_FLAG} runs about 100x slower: call "
+                      "mjx_grasp.runtime.configure() before JAX starts", stacklevel=3)

@@ -1,4 +1,4 @@
-"""Shared fixtures. MJX programs are compiled once per session: one env, a few jitted functions,
+"""Shared fixtures. MJX programs are compiled once per test run: one env, a few jitted functions,
 and JAX's persistent compilation cache so that repeated training runs reuse compiled programs."""
 
 import os
@@ -6,10 +6,10 @@ import tempfile
 
 import pytest
 
-from mjx_grasp import xla
+from mjx_grasp import runtime
 
-# Before any JAX backend starts: MJX on CPU needs the fusion emitters off (see mjx_grasp/xla.py).
-xla.configure_for_cpu()
+# As the entry points do, before mujoco or any JAX backend starts (mjx_grasp/runtime.py).
+runtime.configure()
 os.environ.setdefault("MJX_GRASP_COMPILE_CACHE", os.path.join(tempfile.gettempdir(), "mjx_grasp_test_jax_cache"))
 
 

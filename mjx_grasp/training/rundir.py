@@ -167,7 +167,6 @@ def load_run_config(run_dir: str | Path) -> tuple[RunConfig, dict[str, Any]]:
 
 def load_params(checkpoint: str | Path):
     """(normaliser, policy, value) params of a Brax checkpoint, by path to it or to a run."""
-    import mjx_grasp.env  # noqa: F401  (first: its import of mujoco.mjx keeps stdout clean)
     from brax.training.agents.ppo import checkpoint as ppo_checkpoint
 
     path = latest_checkpoint(checkpoint)
