@@ -15,8 +15,13 @@ stamp=.venv/.installed-$(sha1sum pyproject.toml | cut -c1-12)
 if [ ! -f "$stamp" ]; then
   echo "run.sh: setting up .venv (first run, or pyproject.toml changed)..." >&2
   "$PY" -m venv .venv
-  .venv/bin/python -m pip install -q --upgrade pip
-  .venv/bin/python -m pip install -q -e ".[test]"
+  # pip's and setuptools' notes go to a log, shown only if the install fails
+  if ! { .venv/bin/python -m pip install -q --upgrade pip \
+         && .venv/bin/python -m pip install -q -e ".[test]"; } > .venv/install.log 2>&1; then
+    cat .venv/install.log >&2
+    echo "run.sh: installing the dependencies failed (log above, and in .venv/install.log)" >&2
+    exit 1
+  fi
   rm -f .venv/.installed-*; touch "$stamp"
 fi
 cmd=${1:-}

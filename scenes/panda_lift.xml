@@ -31,6 +31,9 @@
           contype="1" conaffinity="2" condim="3" friction="1 0.005 0.0001"/>
     <geom name="table_body" type="box" pos="0.55 0 -0.02" size="0.45 0.5 0.0199" contype="0"
           conaffinity="0" rgba="0.45 0.35 0.25 1"/>
+    <!-- drawn only: the pedestal the arm stands on, beside the table -->
+    <geom name="pedestal" type="box" pos="-0.01 0 -0.21" size="0.11 0.11 0.21" contype="0"
+          conaffinity="0" rgba="0.3 0.3 0.32 1"/>
     <camera name="front" pos="1.35 0.0 0.55" xyaxes="0 1 0 -0.35 0 1"/>
 
     <body name="object" pos="0.5 0 0.03">

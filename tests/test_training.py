@@ -100,8 +100,15 @@ def test_resume_continues_the_step_count(tiny_run, tmp_path):
     later = [r for r in _records(run_dir) if r["kind"] == "eval" and r["step"] > first.final_step]
     assert later and min(r["step"] for r in later) > first.final_step
     steps = sorted(int(p.name) for p in (run_dir / "checkpoints").iterdir())
-    # The first run's checkpoints stay; the resumed run's are numbered on from its last one.
+    # The first run's checkpoints stay; the resumed run's are numbered on from its last one,
+    # as far apart as the first run's (the same compiled epoch).
     assert first.final_step in steps and steps[-1] == result.final_step > first.final_step
+    assert len(set(np.diff([0, *steps]))) == 1, steps
+    # summary.json describes the run as a whole, its legs inside
+    whole = json.loads((run_dir / "summary.json").read_text())
+    assert [leg["start_step"] for leg in whole["legs"]] == [0, first.final_step]
+    assert whole["final_step"] == result.final_step
+    assert whole["wall_s"] == pytest.approx(sum(leg["wall_s"] for leg in whole["legs"]))
     # Each leg writes its own summary, and a policy file exported from a checkpoint carries the
     # summary of the leg that saved it (the last checkpoint of the first leg is the resumed start).
     assert json.loads((run_dir / f"summary-from-{first.final_step}.json").read_text())[
@@ -112,22 +119,31 @@ def test_resume_continues_the_step_count(tiny_run, tmp_path):
 
 
 def test_a_resumed_run_keeps_its_evaluation_spacing():
-    ppo = training.PPOConfig(num_timesteps=100_000_000, num_evals=25)
-    assert training.evals_left(ppo, 0) == 25
-    # five epochs of 98 iterations x 40,960 env steps done: 79.9M steps left, 20 evaluations
-    assert training.evals_left(ppo, 5 * 98 * 40_960) == 20
-    assert training.evals_left(ppo, 99_000_000) == 1  # one at the end, however little is left
+    """The CPU preset (2M steps, 20 evaluations, 2,560 env steps an iteration) evaluates every
+    102,400 steps; resumed at 1,024,000 it trains 10 more epochs of exactly that size (the
+    program compiled before), not 976,000 steps over 10 evaluations (97,600 apart)."""
+    cpu = training.PPOConfig(num_timesteps=2_000_000, num_evals=20, num_envs=32, batch_size=32,
+                             num_minibatches=8)
+    assert training.eval_interval(cpu) == 102_400
+    assert training.epochs_left(102_400, 1_024_000, 2_000_000) == 10
+    assert training.epochs_left(102_400, 1_945_600, 2_000_000) == 1  # one more, however short
+    # The GPU default's first leg: 25 epochs of 25 iterations of 163,840 steps (>= 100M in all).
+    gpu = training.PPOConfig(num_timesteps=100_000_000, num_evals=25)
+    assert training.eval_interval(gpu) == 25 * 163_840
+    assert training.epochs_left(training.eval_interval(gpu), 0, 100_000_000) == 25
 
 
 def test_a_raised_budget_keeps_the_evaluation_spacing():
-    """--resume with a larger --num_timesteps adds evaluations in proportion: a 3M-step run with
-    30 (one every 100,000 steps) raised to 4,096,000 at 2,867,200 has 41, so 12 are left for its
-    1,228,800 steps, again one about every 100,000. Keeping 30 would leave 9 (one every 136,533)."""
-    ppo = training.PPOConfig(num_timesteps=3_000_000, num_evals=30)
+    """--resume with a larger --num_timesteps adds evaluations in proportion (saved in its
+    config.json), and the resumed leg trains whole epochs of the spacing planned at the start:
+    a 3M-step run with 30 evaluations (every 102,400 steps) raised to 4,096,000 at 2,867,200 has
+    12 epochs left."""
+    ppo = training.PPOConfig(num_timesteps=3_000_000, num_evals=30, num_envs=32, batch_size=32,
+                             num_minibatches=8)
     raised = training.with_budget(ppo, 4_096_000)
     assert (raised.num_timesteps, raised.num_evals) == (4_096_000, 41)
-    assert training.evals_left(raised, 2_867_200) == 12
-    assert training.evals_left(dataclasses.replace(ppo, num_timesteps=4_096_000), 2_867_200) == 9
+    assert training.eval_interval(ppo) == 102_400
+    assert training.epochs_left(102_400, 2_867_200, 4_096_000) == 12
     assert training.with_budget(ppo, 50_000).num_evals == 1  # at least one
 
 

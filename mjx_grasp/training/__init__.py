@@ -10,8 +10,8 @@
 """
 
 from mjx_grasp.training.config import (
-    ConfigError, PPOConfig, RunConfig, evals_left, run_config_from_overrides, validate,
-    with_budget)
+    ConfigError, PPOConfig, RunConfig, epochs_left, eval_interval, run_config_from_overrides,
+    validate, with_budget)
 from mjx_grasp.training.export import export_run
 from mjx_grasp.training.finetune import (
     FILE_NORMALISER_COUNT, brax_policy, checkpoint_params, normaliser_counted_as,
@@ -29,7 +29,7 @@ from mjx_grasp.training.rundir import (
 __all__ = [
     "CompileTimer", "ConfigError", "FILE_NORMALISER_COUNT", "LEG_SUMMARY_PREFIX", "PPOConfig",
     "RunConfig", "RunLogger", "TrainResult", "best_checkpoint", "best_of", "brax_policy",
-    "checkpoint_dir", "checkpoint_params", "enable_compile_cache", "evals_left",
+    "checkpoint_dir", "checkpoint_params", "enable_compile_cache", "epochs_left", "eval_interval",
     "evaluated_checkpoints", "export_run", "latest_checkpoint", "leg_summary", "leg_summary_name",
     "load_params", "load_run_config", "mean_training_speed", "network_factory",
     "normaliser_counted_as", "normalize_with_floor", "plot_metrics", "policy_file_params",

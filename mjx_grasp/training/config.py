@@ -7,6 +7,7 @@ own ranges are config.check_ranges'.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 from mjx_grasp.config import TaskConfig, check_ranges, default_config, override
@@ -199,19 +200,23 @@ def validate(ppo: PPOConfig, task: TaskConfig, device_count: int | None = None,
         raise ConfigError(str(err)) from None
 
 
-def evals_left(ppo: PPOConfig, start_step: int) -> int:
-    """Evaluations for the steps a run has left: those of its budget, spaced as they were planned.
-
-    Brax spreads num_evals evenly over the steps it is given, so a resumed run given the full count
-    would evaluate more densely, with a different (newly compiled) epoch.
-    """
-    remaining = ppo.num_timesteps - start_step
-    return max(1, round(ppo.num_evals * remaining / ppo.num_timesteps))
-
-
 def with_budget(ppo: PPOConfig, num_timesteps: int) -> PPOConfig:
     """ppo with a new step budget (a resume's --num_timesteps) and as many more (or fewer)
     evaluations, so that they stay as far apart as planned and the resumed run's epoch is the
     one JAX compiled (and cached) before."""
     num_evals = max(1, round(ppo.num_evals * num_timesteps / ppo.num_timesteps))
     return dataclasses.replace(ppo, num_timesteps=num_timesteps, num_evals=num_evals)
+
+
+def eval_interval(ppo: PPOConfig) -> int:
+    """Env steps between evaluations (one jitted training epoch), as Brax sizes them for a run
+    that starts at 0 with this budget and num_evals."""
+    per_step = ppo.env_steps_per_update() * max(ppo.num_resets_per_eval, 1)
+    return math.ceil(ppo.num_timesteps / (ppo.num_evals * per_step)) * per_step
+
+
+def epochs_left(interval: int, start_step: int, num_timesteps: int) -> int:
+    """Whole epochs of `interval` env steps from start_step to at least num_timesteps. A resumed
+    run trains these, so that its epochs are the ones compiled (and cached) before and its
+    evaluations stay where they were planned."""
+    return max(1, math.ceil((num_timesteps - start_step) / interval))

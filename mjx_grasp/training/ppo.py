@@ -17,7 +17,8 @@ from mjx_grasp import compat
 from mjx_grasp.config import TaskConfig
 from mjx_grasp.training import finetune
 from mjx_grasp.training.config import (
-    ConfigError, PPOConfig, RunConfig, evals_left, run_config_from_overrides, validate, with_budget)
+    ConfigError, PPOConfig, RunConfig, epochs_left, eval_interval, run_config_from_overrides,
+    validate, with_budget)
 from mjx_grasp.training.networks import network_factory
 from mjx_grasp.training.progress import CompileTimer, RunLogger
 from mjx_grasp.training.rundir import (
@@ -138,10 +139,11 @@ def prepare_run(run_dir: str | Path, config: RunConfig | None = None, resume: bo
 
 
 def _write_config(run_dir: Path, config: RunConfig, start_step: int, restore: Path | None,
-                  resume: bool, new_budget: bool, lead: bool) -> dict[str, Any]:
+                  resume: bool, new_budget: bool, lead: bool, interval: int) -> dict[str, Any]:
     """config.json for a new run; resume-N.json for a resumed leg (and config.json's new budget)."""
     devices = jax.local_devices()[: config.ppo.devices or jax.local_device_count()]
     meta = {"task": config.task.to_dict(), "ppo": dataclasses.asdict(config.ppo),
+            "eval_interval": interval,
             "start_step": start_step, "restored_from": str(restore) if restore else None,
             "resumed": resume, "jax": jax.__version__,
             "devices": [str(d.device_kind) for d in devices], "platform": devices[0].platform,
@@ -234,21 +236,23 @@ def _restore_arguments(ppo: PPOConfig, restore: Path | None, resume: bool) -> di
             "restore_value_fn": not (from_file or (fine_tune and ppo.fresh_value_network))}
 
 
-def brax_arguments(ppo: PPOConfig, task_cfg: TaskConfig, start_step: int) -> dict[str, Any]:
+def brax_arguments(ppo: PPOConfig, task_cfg: TaskConfig, start_step: int,
+                   interval: int) -> dict[str, Any]:
     """The arguments of Brax's ppo.train that come from the config: PPOConfig's fields of the same
-    name as they are, and those SET_HERE, which need the run's start step or a translation."""
+    name as they are, and those SET_HERE, which need the leg's start step, the run's evaluation
+    interval (env steps) or a translation. A leg trains whole epochs of `interval` steps."""
     from brax.training.agents.ppo import train as ppo_train
 
     brax_names = set(inspect.signature(ppo_train.train).parameters)
     same = {f.name for f in dataclasses.fields(PPOConfig)} & brax_names - set(SET_HERE)
     schedule = None if ppo.learning_rate_schedule == "none" else ppo.learning_rate_schedule.upper()
+    epochs = epochs_left(interval, start_step, ppo.num_timesteps)
     return {name: getattr(ppo, name) for name in sorted(same)} | {
-        "num_timesteps": ppo.num_timesteps - start_step,
+        "num_timesteps": epochs * interval,
         "seed": ppo.seed + start_step,  # a resumed run draws fresh episodes
-        # + the evaluation Brax runs before training. Not with several processes: only process 0
-        # evaluates, and the others would wait for it at their first collective longer than CPU
-        # (gloo) collectives allow (30 s).
-        "num_evals": evals_left(ppo, start_step) + (1 if jax.process_count() == 1 else 0),
+        "num_evals": epochs + 1,  # + the evaluation Brax runs before training
+        # Brax evaluates on process 0 alone, and the others would wait for it at their next
+        # collective longer than CPU (gloo) collectives allow (30 s).
         "run_evals": jax.process_count() == 1,
         "episode_length": task_cfg.episode_length,
         "max_devices_per_host": ppo.devices,
@@ -259,6 +263,18 @@ def brax_arguments(ppo: PPOConfig, task_cfg: TaskConfig, start_step: int) -> dic
         "training_metrics_steps": ppo.log_every_steps or max(
             ppo.env_steps_per_update(), (ppo.num_timesteps - start_step) // 200),
     }
+
+
+def run_interval(run_dir: Path, ppo: PPOConfig, resume: bool) -> int:
+    """The run's env steps between evaluations: planned at its start (config.json), or for a run
+    saved before the file held it, its first checkpoint's step."""
+    if not resume:
+        return eval_interval(ppo)
+    _, saved = load_run_config(run_dir)
+    if saved.get("eval_interval"):
+        return int(saved["eval_interval"])
+    steps = sorted(int(p.name) for p in checkpoint_dir(run_dir).iterdir() if p.name.isdigit())
+    return steps[0] if steps else eval_interval(ppo)
 
 
 def _leg_record(calls: _Callbacks, logger: RunLogger, timer: CompileTimer, wall: float,
@@ -342,8 +358,9 @@ def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = F
     if not lead:
         run_dir = run_dir / f"process-{jax.process_index()}"  # its own training-metric log only
     checkpoint_dir(run_dir).mkdir(parents=True, exist_ok=True)
+    interval = run_interval(run_dir, ppo, resume)
     meta = _write_config(run_dir, config, start_step, restore, resume, num_timesteps is not None,
-                         lead)
+                         lead, interval)
     env, eval_env = PandaLift(task_cfg), PandaLift(task_cfg)
     factory = network_factory(ppo)
     net_config = ppo_checkpoint.network_config(
@@ -360,7 +377,8 @@ def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = F
             wrap_env_fn=wrappers.training_wrap_fn(env, ppo.stagger_episodes,
                                                   _start_states(ppo, task_cfg)),
             progress_fn=calls.progress, policy_params_fn=calls.params,
-            **brax_arguments(ppo, task_cfg, start_step), **_restore_arguments(ppo, restore, resume))
+            **brax_arguments(ppo, task_cfg, start_step, interval),
+            **_restore_arguments(ppo, restore, resume))
     except _TargetReached:
         stopped_early = True
     except KeyboardInterrupt:  # Ctrl-C, or a stop request (train.py's SIGTERM handler)

@@ -44,6 +44,37 @@ class CompileTimer:
         return dict(sorted(big, key=lambda kv: -kv[1]["s"]))
 
 
+class TrainingRate:
+    """Env steps per second of training, measured from the first training log on, so that the
+    time spent compiling (before it) does not count."""
+
+    def __init__(self):
+        self.first: tuple[int, float] | None = None
+        self.rate: float | None = None
+
+    def update(self, step: int, now: float) -> float | None:
+        if self.first is None:
+            self.first = (step, now)
+        elif now > self.first[1] and step > self.first[0]:
+            self.rate = (step - self.first[0]) / (now - self.first[1])
+        return self.rate
+
+    def describe(self, step: int, total: int) -> str:
+        """What the progress bar says of speed: compiling, measuring, or the rate and time left."""
+        if self.first is None:
+            return "compiling"
+        if self.rate is None:
+            return "measuring speed"
+        left = max(total - step, 0) / self.rate
+        return f"{self.rate:,.0f} steps/s, {_clock(left)} left"
+
+
+def _clock(seconds: float) -> str:
+    minutes, secs = divmod(int(round(seconds)), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
+
+
 class RunLogger:
     """Progress bar, metrics.jsonl, TensorBoard and the two plots, fed by Brax's callbacks."""
 
@@ -63,13 +94,14 @@ class RunLogger:
             # starts a line of its own instead of joining the cut one (and being lost with it)
             self.jsonl.write(b"\n")
         self.tb = SummaryWriter(str(run_dir / "tensorboard"))
+        # tqdm's own rate and ETA would count compiling; the postfix carries ours instead
         self.bar = tqdm(total=total_steps, initial=step_offset, unit="step", unit_scale=True,
-                        dynamic_ncols=True, disable=not show_progress, smoothing=0.1,
-                        bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}, "
-                                   "{rate_fmt}]{postfix}")
+                        dynamic_ncols=True, disable=not show_progress,
+                        bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}] {postfix}")
+        self.rate = TrainingRate()
+        self.bar.set_postfix_str(self.rate.describe(step_offset, total_steps))
         self.records = read_metrics(run_dir)  # a resumed run's earlier records, for the plots
         self.last_reward = self.last_success = None
-        self.first_train_log_time = None
 
     def log(self, kind: str, step: int, metrics: dict[str, Any]) -> dict:
         step = int(step) + self.step_offset
@@ -83,22 +115,18 @@ class RunLogger:
         self.tb.flush()
         if kind == "train":
             self.last_reward = values.get("episode/sum_reward", self.last_reward)
-            if self.first_train_log_time is None:
-                self.first_train_log_time = time.time()
+            self.rate.update(step, record["time"])
         else:
             self.last_reward = values.get("eval/episode_reward", self.last_reward)
             self.last_success = values.get("eval/episode_success_delta", self.last_success)
             self.plot()
         self.bar.n = min(max(self.bar.n, step), self.bar.total)
-        postfix = {}
+        parts = [self.rate.describe(step, self.bar.total)]
         if self.last_reward is not None:
-            postfix["reward"] = f"{self.last_reward:.1f}"
+            parts.append(f"reward {self.last_reward:.1f}")
         if self.last_success is not None:
-            postfix["success"] = f"{self.last_success:.0%}"
-        sps = values.get("episode/sps") or values.get("training/sps")
-        if sps:
-            postfix["sps"] = f"{sps:,.0f}"
-        self.bar.set_postfix(postfix, refresh=False)
+            parts.append(f"success {self.last_success:.0%}")
+        self.bar.set_postfix_str(", ".join(parts), refresh=False)
         self.bar.refresh()
         return record
 
