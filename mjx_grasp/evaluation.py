@@ -86,12 +86,13 @@ def run_trials(twins: CpuTwins, policy: Callable, seeds: Sequence[int],
     """Episodes from `seeds`, one per twin of `twins`, side by side under a deterministic policy.
     on_step(data) sees the first episode's MjData after each of its steps (e.g. for video)."""
     n, rules = len(seeds), twins.rules
-    obs = twins.reset(seeds)
+    # CpuTwins' own reset and step: a CpuTwin (one episode) spells its own for one action
+    obs = CpuTwins.reset(twins, seeds)
     live = np.ones(n, bool)
     success, max_lift = np.zeros(n, bool), np.zeros(n)
     first, steps = [None] * n, np.zeros(n, int)
     for t in range(twins.config.episode_length):
-        out = twins.step(policy(obs), live)
+        out = CpuTwins.step(twins, policy(obs), live)
         idx = np.flatnonzero(live)
         obs[idx], success[idx], steps[idx] = out.obs, out.success, t + 1
         rise = np.reshape(rules.object_rise(out.state, np), (-1,))

@@ -332,9 +332,10 @@ def test_sigterm_is_acted_on_while_the_main_thread_is_held_outside_python(tmp_pa
     import signal
     import time
 
-    from mjx_grasp import cli
+    from mjx_grasp.cli import train as cli
 
-    code = ("import os, signal, sys; from mjx_grasp import cli; cli.stop_on_sigterm(sys.argv[1]); "
+    code = ("import os, signal, sys; from mjx_grasp.cli import train as cli; "
+            "cli.stop_on_sigterm(sys.argv[1]); "
             "signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM}); "
             "print('ready', flush=True); r, w = os.pipe(); os.read(r, 1)")
     child = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT, text=True,
@@ -359,7 +360,7 @@ def test_sigterm_is_acted_on_while_the_main_thread_is_held_outside_python(tmp_pa
 
 
 def test_a_stopped_run_names_resume_only_once_it_has_a_checkpoint(tmp_path):
-    from mjx_grasp import cli
+    from mjx_grasp.cli import train as cli
 
     assert cli.resume_hint(tmp_path) == "no checkpoint was saved yet"
     step = tmp_path / "checkpoints" / "000000051200"
