@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import typing
 from typing import Any, Mapping
 
@@ -134,7 +135,10 @@ def check_ranges(task: TaskConfig) -> None:
 
 
 def _coerce(value: Any, annotation: Any, name: str) -> Any:
-    """Convert a value (e.g. a string from the command line) to a field's declared type."""
+    """Convert a value (a string from the command line, or a JSON value) to a field's declared
+    type, strictly: a count that is not a whole number, a bool where a number belongs, a number
+    that is not finite, a list where one value belongs or one value where a list belongs is a
+    ValueError (one line), never a silent conversion."""
     if isinstance(annotation, str):
         annotation = eval(annotation, vars(typing), {})  # "float", "tuple[float, ...]", ...
     origin = typing.get_origin(annotation)
@@ -146,23 +150,53 @@ def _coerce(value: Any, annotation: Any, name: str) -> Any:
     if origin is tuple:
         if isinstance(value, str):
             value = json.loads(value) if value.strip().startswith("[") else value.split(",")
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"{name}: expected a list, got {value!r}")
         args = typing.get_args(annotation)
         item = args[0] if args else float
         return tuple(_coerce(v, item, name) for v in value)
+    if isinstance(value, (list, tuple, dict)):
+        raise ValueError(f"{name}: expected one {getattr(annotation, '__name__', annotation)}, "
+                         f"got {value!r}")
     if annotation is bool:
-        if isinstance(value, str):
-            if value.lower() in ("1", "true", "yes"):
-                return True
-            if value.lower() in ("0", "false", "no"):
-                return False
-            raise ValueError(f"{name}: expected true or false, got {value!r}")
-        return bool(value)
-    if annotation in (int, float, str):
-        try:
-            return annotation(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name}: expected {annotation.__name__}, got {value!r}") from None
+        if isinstance(value, str) and value.lower() in ("1", "true", "yes", "0", "false", "no"):
+            return value.lower() in ("1", "true", "yes")
+        if isinstance(value, bool):
+            return value
+        raise ValueError(f"{name}: expected true or false, got {value!r}")
+    if annotation is int:
+        return _whole_number(value, name)
+    if annotation is float:
+        return _finite_number(value, name)
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{name}: expected a string, got {value!r}")
+        return value
     return value
+
+
+def _finite_number(value: Any, name: str) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{name}: expected a number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected float, got {value!r}") from None
+    if not math.isfinite(number):
+        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    return number
+
+
+def _whole_number(value: Any, name: str) -> int:
+    if isinstance(value, str):
+        try:
+            value = float(value) if any(c in value for c in ".eE") else int(value)
+        except ValueError:
+            raise ValueError(f"{name}: expected int, got {value!r}") from None
+    number = _finite_number(value, name)
+    if number != int(number):
+        raise ValueError(f"{name}: expected a whole number, got {value!r}")
+    return int(number)
 
 
 def override(config: Any, changes: Mapping[str, Any], _prefix: str = "") -> Any:

@@ -2,6 +2,8 @@
 
 Format "mjx_grasp_policy" version 1 (all arrays float32 unless said):
   format            str, "mjx_grasp_policy"
+  sha256            str, the SHA-256 of the other arrays (policy_file.checksum), checked on load;
+                    a file without it (written before it existed) is read unchecked
   version           int, 1
   obs_mean, obs_std (46,)   observation normaliser: the network sees (obs - mean) / std, clipped
                     to +-obs_clip where the metadata gives one ("obs_clip", a number)
@@ -20,6 +22,7 @@ The deterministic action is one of two rules (metadata "action_rule", default "t
 
 from __future__ import annotations
 
+import hashlib
 import json
 import statistics
 import zipfile
@@ -27,6 +30,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from mjx_grasp.files import replace_with
 
 FORMAT = "mjx_grasp_policy"
 VERSION = 1
@@ -91,6 +96,8 @@ class NumpyPolicy:
                 files = dict(z.items())
         except (zipfile.BadZipFile, EOFError, OSError, ValueError) as err:
             raise PolicyFileError(f"{path} is not a readable .npz policy file ({err})") from None
+        if "sha256" in files and str(files["sha256"]) != checksum(files):
+            raise PolicyFileError(f"{path} is damaged: its arrays do not match their checksum")
         if str(files.get("format", "")) != FORMAT:
             raise PolicyFileError(f"{path} is not an mjx_grasp policy file (no format={FORMAT!r})")
         if int(files.get("version", -1)) != VERSION:
@@ -112,6 +119,14 @@ class NumpyPolicy:
 
     def _check_shapes(self, path) -> None:
         check_action_rule(self.action_rule, f"{path}: ")
+        arrays = {"obs_mean": self.obs_mean, "obs_std": self.obs_std,
+                  **{f"kernel_{i}": k for i, k in enumerate(self.kernels)},
+                  **{f"bias_{i}": b for i, b in enumerate(self.biases)}}
+        bad = [name for name, a in arrays.items() if not np.all(np.isfinite(a))]
+        if bad:
+            raise PolicyFileError(f"{path} holds non-finite weights (NaN or inf) in {', '.join(bad)}")
+        if not np.all(self.obs_std > 0):
+            raise PolicyFileError(f"{path}: its normaliser's std must be positive")
         clip = self.metadata.get("obs_clip")
         if clip is not None and not (isinstance(clip, (int, float)) and clip > 0):
             raise PolicyFileError(f"{path}: obs_clip must be a positive number, got {clip!r}")
@@ -236,14 +251,32 @@ def task_metadata(task_config) -> dict[str, Any]:
     }
 
 
+def checksum(files: dict[str, Any]) -> str:
+    """SHA-256 over a policy file's arrays (names, dtypes, shapes and bytes), "sha256" itself
+    left out: what load() checks the file against."""
+    digest = hashlib.sha256()
+    for name in sorted(k for k in files if k != "sha256"):
+        a = np.ascontiguousarray(files[name])
+        digest.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        digest.update(a.tobytes())
+    return digest.hexdigest()
+
+
 def write(path: str | Path, arrays: dict[str, Any], activation: str, metadata: dict) -> Path:
+    """Write a policy file whole or not at all (a temporary file, then a rename)."""
     path = Path(path)
     if path.suffix != ".npz":
         raise PolicyFileError(f"policy file name must end in .npz: {path}")
+    bad = [name for name, a in arrays.items()
+           if np.asarray(a).dtype.kind == "f" and not np.all(np.isfinite(a))]
+    if bad:
+        raise PolicyFileError(f"{path}: not written: non-finite values in {', '.join(bad)}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, format=np.array(FORMAT), version=np.int64(VERSION), activation=np.array(activation),
-             metadata=np.array(json.dumps(metadata, sort_keys=True)), **arrays)
-    return path
+    files = {"format": np.array(FORMAT), "version": np.int64(VERSION),
+             "activation": np.array(activation),
+             "metadata": np.array(json.dumps(metadata, sort_keys=True)), **arrays}
+    files["sha256"] = np.array(checksum(files))
+    return replace_with(path, lambda tmp: np.savez(tmp, **files))
 
 
 def export_params(path, params, task_config, activation: str = "relu", training: dict | None = None,

@@ -95,4 +95,10 @@ def read_config_file(prog: str, path: str) -> tuple[dict, dict, str | None]:
     # A run's own config.json works too: its other keys (start step, versions) are ignored.
     if not isinstance(data, dict) or not ({"ppo", "task", "preset"} & set(data)):
         fail(prog, f"config file {path} must hold an object with 'ppo', 'task' and/or 'preset'")
-    return data.get("ppo", {}) or {}, data.get("task", {}) or {}, data.get("preset")
+    for key in ("ppo", "task"):
+        if not isinstance(data.get(key, {}), dict):
+            fail(prog, f"config file {path}: '{key}' must be an object of settings, got "
+                       f"{json.dumps(data[key])}")
+    if not isinstance(data.get("preset", ""), str):
+        fail(prog, f"config file {path}: 'preset' must be a name, got {json.dumps(data['preset'])}")
+    return data.get("ppo", {}), data.get("task", {}), data.get("preset")

@@ -144,6 +144,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 num_timesteps=new_budget)
     except training.ConfigError as err:
         fail(prog, str(err))
+    except (training.Diverged, training.RunStopped) as err:
+        print(f"train.py: stopped: {err}; {resume_hint(run_dir)}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"\ntrain.py: interrupted; outputs are in {run_dir}; {resume_hint(run_dir)}",
               file=sys.stderr)

@@ -18,17 +18,18 @@ from mjx_grasp.training.finetune import (
     policy_file_params)
 from mjx_grasp.training.networks import network_factory, normalize_with_floor
 from mjx_grasp.training.ppo import (
-    TrainResult, enable_compile_cache, mean_training_speed, prepare_run, replay_in_cpu_mujoco,
+    Diverged, RunStopped, TrainResult, enable_compile_cache, mean_training_speed, prepare_run, replay_in_cpu_mujoco,
     request_stop, run_summary, stop_requested, train)
 from mjx_grasp.training.progress import CompileTimer, RunLogger, plot_metrics
 from mjx_grasp.training.rundir import (
-    LEG_SUMMARY_PREFIX, best_checkpoint, best_of, checkpoint_dir, evaluated_checkpoints,
+    LEG_SUMMARY_PREFIX, DamagedCheckpoint, checked_params, checkpoints, good_checkpoint, best_checkpoint, best_of, checkpoint_dir, evaluated_checkpoints,
     latest_checkpoint, leg_summary, leg_summary_name, load_params, load_run_config, read_metrics,
     read_summary, run_legs)
 
 __all__ = [
-    "CompileTimer", "ConfigError", "FILE_NORMALISER_COUNT", "LEG_SUMMARY_PREFIX", "PPOConfig",
-    "RunConfig", "RunLogger", "TrainResult", "best_checkpoint", "best_of", "brax_policy",
+    "CompileTimer", "ConfigError", "Diverged", "RunStopped", "FILE_NORMALISER_COUNT", "LEG_SUMMARY_PREFIX", "PPOConfig",
+    "RunConfig", "RunLogger", "TrainResult", "DamagedCheckpoint", "best_checkpoint", "best_of", "checked_params", "checkpoints",
+    "good_checkpoint", "brax_policy",
     "checkpoint_dir", "checkpoint_params", "enable_compile_cache", "epochs_left", "eval_interval",
     "evaluated_checkpoints", "export_run", "latest_checkpoint", "leg_summary", "leg_summary_name",
     "load_params", "load_run_config", "mean_training_speed", "network_factory",

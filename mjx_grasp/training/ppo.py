@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import json
+import math
 import os
 import threading
 import time
@@ -21,9 +22,10 @@ from mjx_grasp.training.config import (
     validate, with_budget)
 from mjx_grasp.training.networks import network_factory
 from mjx_grasp.training.progress import CompileTimer, RunLogger
+from mjx_grasp.files import write_text
 from mjx_grasp.training.rundir import (
-    best_checkpoint, checkpoint_dir, latest_checkpoint, leg_summary_name, load_run_config,
-    read_summary)
+    CHECKSUM_FILE, all_finite, best_checkpoint, checkpoint_dir, checkpoints, good_checkpoint,
+    latest_checkpoint, leg_summary_name, load_run_config, read_summary, write_checksum)
 
 #: PPOConfig fields that train() hands to Brax itself (the others pass by name, unchanged).
 SET_HERE = ("num_timesteps", "seed", "num_evals", "learning_rate_schedule", "learning_rate_min",
@@ -32,6 +34,16 @@ SET_HERE = ("num_timesteps", "seed", "num_evals", "learning_rate_schedule", "lea
 
 class _TargetReached(Exception):
     pass
+
+
+class Diverged(RuntimeError):
+    """Training turned non-finite (loss or params); nothing from that epoch on was saved. The
+    message is one line naming the last good checkpoint."""
+
+
+class RunStopped(RuntimeError):
+    """A run's files could not be written (a full disk, a directory gone read-only); the files
+    before it are kept. The message is one line saying what failed."""
 
 
 _stop_requested = threading.Event()
@@ -83,9 +95,10 @@ def _resumed_config(run_dir: Path, num_timesteps: Any) -> tuple[RunConfig, int, 
     if num_timesteps is not None:
         budget = run_config_from_overrides(config, {"num_timesteps": num_timesteps}, {})
         config = dataclasses.replace(config, ppo=with_budget(config.ppo, budget.ppo.num_timesteps))
-    restore = latest_checkpoint(run_dir)
-    if restore is None:
-        raise ConfigError(f"{run_dir} has no checkpoint to resume from")
+    if not checkpoints(run_dir):
+        raise ConfigError(f"{run_dir} has no checkpoint to resume from: it saved none, so start "
+                          f"it again with --run-dir {run_dir}")
+    _, restore = good_checkpoint(run_dir)
     return config, int(restore.name), restore
 
 
@@ -94,10 +107,7 @@ def _fine_tune_start(init_from: str | Path | None) -> Path | None:
         return None
     if str(init_from).endswith(".npz"):
         return Path(os.path.abspath(init_from))  # a policy file: checked in prepare_run
-    restore = latest_checkpoint(init_from)
-    if restore is None:
-        raise ConfigError(f"no Brax checkpoint found at {init_from}")
-    return restore
+    return good_checkpoint(init_from)[1]
 
 
 def prepare_run(run_dir: str | Path, config: RunConfig | None = None, resume: bool = False,
@@ -114,9 +124,12 @@ def prepare_run(run_dir: str | Path, config: RunConfig | None = None, resume: bo
         config, start_step, restore = _resumed_config(run_dir, num_timesteps)
     else:
         config, start_step = config or RunConfig(), 0
-        # (Under jax.distributed only the first process owns the directory.)
-        if (run_dir / "config.json").exists() and jax.process_index() == 0:
+        # (Under jax.distributed only the first process owns the directory.) A run that saved
+        # no checkpoint (stopped while compiling, say) leaves nothing to keep: it may be reused.
+        if ((run_dir / "config.json").exists() and checkpoints(run_dir)
+                and jax.process_index() == 0):
             raise ConfigError(f"{run_dir} already holds a run: use --resume, or another --run-dir")
+        _check_writable(run_dir)
         restore = _fine_tune_start(init_from)
     validate(config.ppo, config.task, jax.local_device_count(), jax.process_count())
     try:  # the object choice, checked by building the scene once
@@ -138,25 +151,37 @@ def prepare_run(run_dir: str | Path, config: RunConfig | None = None, resume: bo
     return config, start_step, restore
 
 
+def _check_writable(run_dir: Path) -> None:
+    """ConfigError (one line) if the run's files could not be written there."""
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        probe = run_dir / ".mjx_grasp_write_check"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise ConfigError(f"cannot write the run's files to {run_dir}: "
+                          f"{err.strerror or err}") from None
+
+
 def _write_config(run_dir: Path, config: RunConfig, start_step: int, restore: Path | None,
                   resume: bool, new_budget: bool, lead: bool, interval: int) -> dict[str, Any]:
     """config.json for a new run; resume-N.json for a resumed leg (and config.json's new budget)."""
     devices = jax.local_devices()[: config.ppo.devices or jax.local_device_count()]
     meta = {"task": config.task.to_dict(), "ppo": dataclasses.asdict(config.ppo),
-            "eval_interval": interval,
+            "eval_interval": interval, "checkpoint_checksums": True,
             "start_step": start_step, "restored_from": str(restore) if restore else None,
             "resumed": resume, "jax": jax.__version__,
             "devices": [str(d.device_kind) for d in devices], "platform": devices[0].platform,
             "processes": jax.process_count()}
     text = json.dumps(meta, indent=2, sort_keys=True)
     if not resume:
-        (run_dir / "config.json").write_text(text)
+        write_text(run_dir / "config.json", text)
         return meta
-    (run_dir / f"resume-{start_step}.json").write_text(text)
+    write_text(run_dir / f"resume-{start_step}.json", text)
     if new_budget and lead:  # the new budget is the run's from now on
         _, saved = load_run_config(run_dir)
         saved["ppo"] = meta["ppo"]
-        (run_dir / "config.json").write_text(json.dumps(saved, indent=2, sort_keys=True))
+        write_text(run_dir / "config.json", json.dumps(saved, indent=2, sort_keys=True))
     return meta
 
 
@@ -174,7 +199,15 @@ class _Callbacks:
 
     def progress(self, step, metrics) -> None:
         kind = "eval" if any(k.startswith("eval/") for k in metrics) else "train"
-        record = self.logger.log(kind, step, metrics)
+        losses = {k: v for k, v in metrics.items() if k.startswith("training/") and "loss" in k}
+        if not all(math.isfinite(float(v)) for v in losses.values()):
+            raise Diverged(f"training diverged by step {self.start_step + int(step)} (non-finite "
+                           f"loss); the last good checkpoint is {self.last_ckpt or 'none'}")
+        try:
+            record = self.logger.log(kind, step, metrics)
+        except OSError as err:
+            raise RunStopped(f"{err.filename or 'metrics'} could not be written "
+                             f"({err.strerror or err})") from None
         success = record.get("eval/episode_success_delta") if kind == "eval" else None
         if success is None:
             return
@@ -194,6 +227,11 @@ class _Callbacks:
         self.last_step = total
         if int(step) == 0 or not self.lead:
             return  # the start: nothing learned yet (or the restored params, already on disk)
+        if not all_finite(params):
+            last = self.last_ckpt or latest_checkpoint(self.run_dir)
+            raise Diverged(f"training diverged by step {total} (non-finite params); nothing from "
+                           f"then on was saved; the last good checkpoint is "
+                           f"{last if last else 'none (the run saved none)'}")
         if jax.process_count() > 1:
             # orbax's save waits for every process, but Brax calls this on process 0 only: write
             # the policy file (plain NumPy) instead of a resumable checkpoint.
@@ -206,8 +244,16 @@ class _Callbacks:
                                       obs_std_floor=self.ppo.obs_std_floor,
                                       obs_clip=self.ppo.obs_clip)
         else:
-            ppo_checkpoint.save(checkpoint_dir(self.run_dir), total, params, self.net_config)
-            self.last_ckpt = checkpoint_dir(self.run_dir) / f"{total:012d}"
+            path = checkpoint_dir(self.run_dir) / f"{total:012d}"
+            # no checksum until the save is whole: a save cut short reads as damaged
+            (path / CHECKSUM_FILE).unlink(missing_ok=True)
+            try:
+                ppo_checkpoint.save(checkpoint_dir(self.run_dir), total, params, self.net_config)
+                write_checksum(path, params)
+            except Exception as err:  # a full disk, a read-only directory: orbax's many kinds
+                raise RunStopped(f"checkpoint {total} could not be written ({_first_line(err)})"
+                                 ) from None
+            self.last_ckpt = path
         if stop_requested():
             raise KeyboardInterrupt  # after the save, before this epoch's evaluation
 
@@ -322,10 +368,15 @@ def run_summary(run_dir: Path, leg: dict[str, Any]) -> dict[str, Any]:
 
 def _write_summaries(run_dir: Path, leg: dict[str, Any], resume: bool) -> dict[str, Any]:
     if resume:
-        (run_dir / leg_summary_name(leg["start_step"])).write_text(json.dumps(leg, indent=2))
+        write_text(run_dir / leg_summary_name(leg["start_step"]), json.dumps(leg, indent=2))
     summary = run_summary(run_dir, leg)
-    (run_dir / leg_summary_name(None)).write_text(json.dumps(summary, indent=2))
+    write_text(run_dir / leg_summary_name(None), json.dumps(summary, indent=2))
     return summary
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0][:200] if text else type(err).__name__
 
 
 def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = False,
@@ -370,6 +421,7 @@ def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = F
     timer = CompileTimer()
     calls = _Callbacks(run_dir, ppo, task_cfg, start_step, net_config, logger, timer, lead)
     stopped_early = interrupted = False
+    failure: Diverged | RunStopped | None = None
     make_policy = params = None
     try:
         make_policy, params, _ = ppo_train.train(
@@ -383,19 +435,30 @@ def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = F
         stopped_early = True
     except KeyboardInterrupt:  # Ctrl-C, or a stop request (train.py's SIGTERM handler)
         interrupted = True
+    except (Diverged, RunStopped) as err:
+        failure = err
     finally:
         _stop_requested.clear()
         timer.active = False
         logger.close()
     leg = _leg_record(calls, logger, timer, time.time() - calls.wall_start, stopped_early,
-                      interrupted, meta)
-    summary = _write_summaries(run_dir, leg, resume)
+                      interrupted or failure is not None, meta)
+    if failure is not None:
+        leg["failure"] = str(failure)
+    try:
+        summary = _write_summaries(run_dir, leg, resume)
+    except OSError:
+        if failure is None:
+            raise
+        summary = leg  # the disk that stopped the run may refuse the summary too
+    if failure is not None:
+        raise failure
     if interrupted:
         raise KeyboardInterrupt
     if lead and ppo.cpu_replay_episodes and calls.last_ckpt is not None:
         summary["cpu_replay"] = replay_in_cpu_mujoco(run_dir, task_cfg, ppo.cpu_replay_episodes,
                                                      ppo.seed)
-        (run_dir / leg_summary_name(None)).write_text(json.dumps(summary, indent=2))
+        write_text(run_dir / leg_summary_name(None), json.dumps(summary, indent=2))
     return TrainResult(run_dir, calls.last_step, calls.last_ckpt, summary, params, make_policy)
 
 

@@ -12,6 +12,7 @@ from typing import Any
 
 import jax
 
+from mjx_grasp.files import replace_with
 from mjx_grasp.training.rundir import read_metrics
 
 
@@ -108,8 +109,7 @@ class RunLogger:
         values = {k: float(v) for k, v in metrics.items() if _is_scalar(v)}
         record = {"kind": kind, "step": step, "time": time.time(), **values}
         self.records.append(record)
-        self.jsonl.write((json.dumps(record) + "\n").encode())
-        self.jsonl.flush()
+        self._append(json.dumps(record) + "\n")
         for k, v in values.items():
             self.tb.add_scalar(k, v, step)
         self.tb.flush()
@@ -129,6 +129,17 @@ class RunLogger:
         self.bar.set_postfix_str(", ".join(parts), refresh=False)
         self.bar.refresh()
         return record
+
+    def _append(self, line: str) -> None:
+        """One metrics.jsonl line, whole or not at all: a write cut short (a full disk) is
+        taken back before the error goes on."""
+        end = self.jsonl.seek(0, os.SEEK_END)
+        try:
+            self.jsonl.write(line.encode())
+            self.jsonl.flush()
+        except OSError:
+            self.jsonl.truncate(end)
+            raise
 
     def plot(self) -> None:
         """Figures 4 and 5 of the paper: mean episode reward and success rate against env steps."""
@@ -170,7 +181,7 @@ def plot_metrics(records: list[dict], out_dir: Path) -> bool:
         ax.grid(alpha=0.3)
         ax.legend(loc="best")
         fig.tight_layout()
-        fig.savefig(Path(out_dir) / name, dpi=100)
+        replace_with(Path(out_dir) / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=100))
         plt.close(fig)
     return True
 

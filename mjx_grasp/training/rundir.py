@@ -15,10 +15,16 @@ One run writes one directory:
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from mjx_grasp.files import write_text
 
 from mjx_grasp.config import TaskConfig, from_dict
 from mjx_grasp.training.config import ConfigError, PPOConfig, RunConfig
@@ -28,24 +34,28 @@ def checkpoint_dir(run_dir: Path) -> Path:
     return Path(run_dir) / "checkpoints"
 
 
-def latest_checkpoint(path: str | Path) -> Path | None:
-    """The newest Brax checkpoint under a run directory, a checkpoints/ folder, or the path itself.
-
-    As an absolute path: orbax refuses to restore from a relative one.
-    """
+def checkpoints(path: str | Path) -> list[Path]:
+    """The Brax checkpoints under a run directory, a checkpoints/ folder, or the path itself
+    (a checkpoint), oldest first, as absolute paths: orbax refuses to restore from a relative
+    one."""
     path = Path(os.path.abspath(path))
     if (path / "ppo_network_config.json").is_file():
-        return path
+        return [path]
     for folder in (checkpoint_dir(path), path):
         if folder.is_dir():
-            steps = sorted(
-                (p for p in folder.iterdir() if p.name.isdigit() and
-                 (p / "ppo_network_config.json").is_file()),
-                key=lambda p: int(p.name),
-            )
+            steps = sorted((p for p in folder.iterdir()
+                            if p.name.isdigit() and (p / "ppo_network_config.json").is_file()),
+                           key=lambda p: int(p.name))
             if steps:
-                return steps[-1]
-    return None
+                return steps
+    return []
+
+
+def latest_checkpoint(path: str | Path) -> Path | None:
+    """The newest Brax checkpoint under a run directory, a checkpoints/ folder, or the path itself
+    (good_checkpoint says whether it is whole)."""
+    found = checkpoints(path)
+    return found[-1] if found else None
 
 
 def read_metrics(run_dir: str | Path) -> list[dict]:
@@ -165,11 +175,81 @@ def load_run_config(run_dir: str | Path) -> tuple[RunConfig, dict[str, Any]]:
 
 
 
-def load_params(checkpoint: str | Path):
-    """(normaliser, policy, value) params of a Brax checkpoint, by path to it or to a run."""
+#: Beside each checkpoint a run saves: the SHA-256 of its params (params_digest).
+CHECKSUM_FILE = "mjx_grasp_checksum.json"
+
+
+class DamagedCheckpoint(ValueError):
+    """A checkpoint that does not load, does not match its checksum, or holds non-finite params."""
+
+
+def params_digest(params) -> str:
+    """SHA-256 over every leaf of Brax's (normaliser, policy, value) params, in tree order."""
+    import jax
+
+    digest = hashlib.sha256()
+    for leaf in jax.tree_util.tree_leaves(params):
+        a = np.ascontiguousarray(np.asarray(leaf))
+        digest.update(f"{a.dtype.str}|{a.shape}|".encode())
+        digest.update(a.tobytes())
+    return digest.hexdigest()
+
+
+def write_checksum(checkpoint: Path, params) -> None:
+    write_text(checkpoint / CHECKSUM_FILE, json.dumps({"sha256": params_digest(params)}))
+
+
+def all_finite(params) -> bool:
+    import jax
+
+    return all(np.all(np.isfinite(np.asarray(leaf))) for leaf in jax.tree_util.tree_leaves(params)
+               if np.asarray(leaf).dtype.kind == "f")
+
+
+def checked_params(checkpoint: Path):
+    """A checkpoint's params, loaded and checked: it loads, it matches its checksum (required
+    for a run whose config.json says its checkpoints carry one), and every param is finite.
+    DamagedCheckpoint (one line) otherwise."""
     from brax.training.agents.ppo import checkpoint as ppo_checkpoint
 
-    path = latest_checkpoint(checkpoint)
-    if path is None:
-        raise ConfigError(f"no Brax checkpoint found at {checkpoint}")
-    return ppo_checkpoint.load(path), path
+    run = checkpoint.parent.parent
+    saved = _read_json(run / "config.json") or {}
+    try:
+        params = ppo_checkpoint.load(checkpoint)
+    except Exception as err:  # orbax's errors on missing or cut files are of many kinds
+        raise DamagedCheckpoint(f"it does not load ({_first_line(err)})") from None
+    expected = _read_json(checkpoint / CHECKSUM_FILE)
+    if expected is None and saved.get("checkpoint_checksums"):
+        raise DamagedCheckpoint("its checksum is missing (cut short while saving?)")
+    if expected is not None and expected.get("sha256") != params_digest(params):
+        raise DamagedCheckpoint("its params do not match their checksum")
+    if not all_finite(params):
+        raise DamagedCheckpoint("it holds non-finite params (NaN or inf)")
+    return params
+
+
+def good_checkpoint(path: str | Path, say=None):
+    """(params, checkpoint) of the newest checkpoint under `path` that checked_params accepts;
+    each damaged one newer than it is named in one line through say() (default: stderr).
+    ConfigError (one line) if there is none."""
+    say = say or (lambda line: print(line, file=sys.stderr))
+    found = checkpoints(path)
+    if not found:
+        raise ConfigError(f"no Brax checkpoint found at {path}")
+    for checkpoint in reversed(found):
+        try:
+            return checked_params(checkpoint), checkpoint
+        except DamagedCheckpoint as err:
+            say(f"mjx_grasp: skipping checkpoint {checkpoint}: {err}")
+    raise ConfigError(f"no checkpoint at {path} is whole: all {len(found)} are damaged")
+
+
+def load_params(checkpoint: str | Path):
+    """(normaliser, policy, value) params of a Brax checkpoint, by path to it or to a run (its
+    newest whole one), and the checkpoint's path."""
+    return good_checkpoint(checkpoint)
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0][:200] if text else type(err).__name__
