@@ -196,18 +196,28 @@ class _Callbacks:
         self.last_step = start_step
         self.reached: dict[str, dict[str, float]] = {}
         self.wall_start = time.time()
+        self.pending: RunStopped | None = None  # a failure met inside an epoch
 
     def progress(self, step, metrics) -> None:
+        """Brax calls this for training metrics from inside its jitted epoch (a host callback,
+        where an exception would become an XLA runtime error), and for evaluations between
+        epochs. A failure found inside an epoch is kept for params() at the epoch's end."""
+        if self.pending is not None:
+            return
         kind = "eval" if any(k.startswith("eval/") for k in metrics) else "train"
-        losses = {k: v for k, v in metrics.items() if k.startswith("training/") and "loss" in k}
-        if not all(math.isfinite(float(v)) for v in losses.values()):
-            raise Diverged(f"training diverged by step {self.start_step + int(step)} (non-finite "
-                           f"loss); the last good checkpoint is {self.last_ckpt or 'none'}")
         try:
             record = self.logger.log(kind, step, metrics)
         except OSError as err:
-            raise RunStopped(f"{err.filename or 'metrics'} could not be written "
-                             f"({err.strerror or err})") from None
+            self.pending = RunStopped(f"{err.filename or 'metrics'} could not be written "
+                                      f"({err.strerror or err})")
+            if kind == "train":
+                request_stop()
+                return
+            raise self.pending from None
+        losses = [v for k, v in metrics.items() if k.startswith("training/") and "loss" in k]
+        if kind == "eval" and not all(math.isfinite(float(v)) for v in losses):
+            raise Diverged(f"training diverged by step {record['step']} (non-finite loss); the "
+                           f"last good checkpoint is {self.last_ckpt or 'none'}")
         success = record.get("eval/episode_success_delta") if kind == "eval" else None
         if success is None:
             return
@@ -223,6 +233,8 @@ class _Callbacks:
     def params(self, step, make_policy, params) -> None:
         from brax.training.agents.ppo import checkpoint as ppo_checkpoint
 
+        if self.pending is not None:
+            raise self.pending
         total = self.start_step + int(step)
         self.last_step = total
         if int(step) == 0 or not self.lead:
