@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from mjx_grasp import scene, task
 from mjx_grasp.files import replace_with
 
 FORMAT = "mjx_grasp_policy"
@@ -226,8 +227,6 @@ def policy_arrays(params, obs_std_floor: float = 0.0) -> dict[str, Any]:
 
 def task_metadata(task_config) -> dict[str, Any]:
     """What replay needs to reproduce training: layout, action mapping, timing, gains, limits."""
-    from mjx_grasp import scene, task
-
     return {
         "observation_layout": {"name": task.OBSERVATION_VERSION,
                                "parts": [list(p) for p in task.OBSERVATION_LAYOUT]},

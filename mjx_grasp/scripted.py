@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from mjx_grasp import scene
+from mjx_grasp.replay import CpuTwin
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,8 +100,6 @@ def path_states(task_config, episodes: int = 4, stride: int = 4, seed: int = 0):
     Returns float32 arrays (qpos (S, nq), qvel (S, nv), userdata (S, nuserdata)), the episode
     memory included, so that a state can be put into the MJX env as it is.
     """
-    from mjx_grasp.replay import CpuTwin
-
     twin, expert = CpuTwin(task_config), ScriptedGrasp()
     qpos, qvel, userdata = [], [], []
     for e in range(episodes):

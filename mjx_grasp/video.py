@@ -5,8 +5,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import mujoco  # MUJOCO_GL defaults to egl (set in mjx_grasp/__init__.py)
+import mujoco  # MUJOCO_GL: egl unless set (mjx_grasp.runtime.configure)
 import numpy as np
+
+from mjx_grasp import scene
 
 
 class VideoError(RuntimeError):
@@ -17,8 +19,6 @@ class FrameRecorder:
     """Collects frames of a CPU twin's MjData every `every` policy steps, then writes a .gif or .mp4."""
 
     def __init__(self, config, width: int = 480, height: int = 360, every: int = 5):
-        from mjx_grasp import scene
-
         model = scene.load_model(config.object, config.object_xml, config.sim_dt, config.objects)
         try:
             self.renderer = mujoco.Renderer(model, height, width)

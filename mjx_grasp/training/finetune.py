@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from mjx_grasp import task
+from mjx_grasp.policy_file import NumpyPolicy, PolicyFileError, brax_layers, with_constant_std
 from mjx_grasp.training.config import ConfigError, PPOConfig
 from mjx_grasp.training.rundir import load_params
 
@@ -35,8 +37,6 @@ def checkpoint_params(path: str | Path, ppo: PPOConfig):
     if ppo.init_normaliser_count is not None:
         normaliser = normaliser_counted_as(normaliser, ppo.init_normaliser_count)
     if ppo.init_policy_std is not None:
-        from mjx_grasp.policy_file import brax_layers, with_constant_std
-
         policy = brax_policy(*with_constant_std(*brax_layers(policy), ppo.init_policy_std))
     return normaliser, policy, value
 
@@ -56,9 +56,6 @@ def policy_file_params(path: str | Path, ppo: PPOConfig):
     policy network. The normaliser's running sums are set so that Brax's std is the file's."""
     import jax.numpy as jnp
     from brax.training.acme import running_statistics, specs
-
-    from mjx_grasp import task
-    from mjx_grasp.policy_file import NumpyPolicy, PolicyFileError, with_constant_std
 
     try:
         policy = NumpyPolicy.load(path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 
+from mjx_grasp.policy_file import squashed_mean
 from mjx_grasp.training.config import PPOConfig
 
 
@@ -51,8 +52,6 @@ def _squashed_mean_distribution(action_size: int):
     use) is the distribution's mean, computed as policy_file.NumpyPolicy does."""
     import jax.numpy as jnp
     from brax.training import distribution
-
-    from mjx_grasp.policy_file import squashed_mean
 
     class SquashedMeanTanhNormal(distribution.NormalTanhDistribution):
         def mode(self, parameters):

@@ -14,9 +14,11 @@ from typing import Any
 
 import jax
 
-from mjx_grasp import compat
+from mjx_grasp import compat, evaluation, policy_file, scene, scripted, wrappers
 from mjx_grasp.config import TaskConfig
+from mjx_grasp.env import PandaLift
 from mjx_grasp.training import finetune
+from mjx_grasp.training.export import export_run
 from mjx_grasp.training.config import (
     ConfigError, PPOConfig, RunConfig, epochs_left, eval_interval, run_config_from_overrides,
     validate, with_budget)
@@ -117,8 +119,6 @@ def prepare_run(run_dir: str | Path, config: RunConfig | None = None, resume: bo
     before anything is written: returns (config, start step, checkpoint to restore). Raises
     ConfigError with a one-line message. num_timesteps (on resume only, as given on the command
     line): the run's new step budget, with_budget's evaluations."""
-    from mjx_grasp import scene
-
     run_dir = Path(run_dir)
     if resume:
         config, start_step, restore = _resumed_config(run_dir, num_timesteps)
@@ -247,8 +247,6 @@ class _Callbacks:
         if jax.process_count() > 1:
             # orbax's save waits for every process, but Brax calls this on process 0 only: write
             # the policy file (plain NumPy) instead of a resumable checkpoint.
-            from mjx_grasp import policy_file
-
             policy_file.export_params(self.run_dir / "policy.npz", params, self.task_cfg,
                                       training={"env_steps": total,
                                                 "processes": jax.process_count()},
@@ -273,8 +271,6 @@ class _Callbacks:
 def _start_states(ppo: PPOConfig, task_cfg: TaskConfig):
     if ppo.scripted_start_fraction <= 0:
         return None
-    from mjx_grasp import scripted
-
     return (*scripted.path_states(task_cfg, seed=ppo.seed), ppo.scripted_start_fraction)
 
 
@@ -411,9 +407,6 @@ def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = F
     lead = jax.process_index() == 0
     jax.config.update("jax_default_matmul_precision", ppo.matmul_precision)
     enable_compile_cache()
-    from mjx_grasp import wrappers
-    from mjx_grasp.env import PandaLift
-
     compat.patch_brax()
     from brax.training.agents.ppo import checkpoint as ppo_checkpoint
     from brax.training.agents.ppo import train as ppo_train
@@ -486,9 +479,6 @@ def mean_training_speed(last_eval: dict, start_step: int) -> float | None:
 def replay_in_cpu_mujoco(run_dir: Path, task_cfg: TaskConfig, episodes: int, seed: int = 0) -> dict:
     """Export run_dir's newest checkpoint to run_dir/policy.npz and replay the file for `episodes`
     episodes of task_cfg (its start-state randomisation included) in CPU MuJoCo."""
-    from mjx_grasp import evaluation, policy_file
-    from mjx_grasp.training.export import export_run
-
     path = export_run(run_dir, run_dir / "policy.npz")
     policy = policy_file.NumpyPolicy.load(path)
     result = evaluation.summarize(evaluation.replay(policy, task_cfg, range(seed, seed + episodes)))
