@@ -111,6 +111,7 @@ def test_a_policy_of_the_wrong_size_is_refused(policy_path, tmp_path):
         arrays = dict(z.items())
     arrays["kernel_2"] = arrays["kernel_2"][:, :12]  # 6 actions
     arrays["bias_2"] = arrays["bias_2"][:12]
+    del arrays["sha256"]  # a file without a checksum, as written before files carried one
     np.savez(tmp_path / "six.npz", **arrays)
     assert "gives 6 actions" in _bad(tmp_path, "--policy", tmp_path / "six.npz")
 

@@ -129,7 +129,6 @@ def prepare_run(run_dir: str | Path, config: RunConfig | None = None, resume: bo
         if ((run_dir / "config.json").exists() and checkpoints(run_dir)
                 and jax.process_index() == 0):
             raise ConfigError(f"{run_dir} already holds a run: use --resume, or another --run-dir")
-        _check_writable(run_dir)
         restore = _fine_tune_start(init_from)
     validate(config.ppo, config.task, jax.local_device_count(), jax.process_count())
     try:  # the object choice, checked by building the scene once
@@ -148,11 +147,14 @@ def prepare_run(run_dir: str | Path, config: RunConfig | None = None, resume: bo
     if start_step >= config.ppo.num_timesteps:
         raise ConfigError(f"{run_dir} already reached {start_step} of "
                           f"{config.ppo.num_timesteps} steps: raise --num_timesteps to go on")
+    if not resume:
+        _check_writable(run_dir)  # last: a run refused for anything else writes nothing
     return config, start_step, restore
 
 
 def _check_writable(run_dir: Path) -> None:
-    """ConfigError (one line) if the run's files could not be written there."""
+    """ConfigError (one line) if the run's files could not be written there (the directory is
+    made, as the run would make it)."""
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
         probe = run_dir / ".mjx_grasp_write_check"
