@@ -334,7 +334,8 @@ def test_sigterm_is_acted_on_while_the_main_thread_is_held_outside_python(tmp_pa
 
     from mjx_grasp.cli import train as cli
 
-    code = ("import os, signal, sys; from mjx_grasp.cli import train as cli; "
+    code = ("import os, signal, sys; from mjx_grasp import runtime; runtime.configure(); "
+            "from mjx_grasp.cli import train as cli; "
             "cli.stop_on_sigterm(sys.argv[1]); "
             "signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM}); "
             "print('ready', flush=True); r, w = os.pipe(); os.read(r, 1)")

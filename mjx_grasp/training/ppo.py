@@ -17,7 +17,7 @@ import jax
 from mjx_grasp import compat, evaluation, policy_file, scene, scripted, wrappers
 from mjx_grasp.config import TaskConfig
 from mjx_grasp.env import PandaLift
-from mjx_grasp.training import finetune
+from mjx_grasp.training.finetune import checkpoint_params, policy_file_params
 from mjx_grasp.training.export import export_run
 from mjx_grasp.training.config import (
     ConfigError, PPOConfig, RunConfig, epochs_left, eval_interval, run_config_from_overrides,
@@ -136,7 +136,7 @@ def prepare_run(run_dir: str | Path, config: RunConfig | None = None, resume: bo
     except scene.SceneError as err:
         raise ConfigError(str(err)) from None
     if restore is not None and restore.suffix == ".npz":
-        finetune.policy_file_params(restore, config.ppo)
+        policy_file_params(restore, config.ppo)
     if not resume and restore is None:
         for name, what in (("init_policy_std", "policy's std"),
                            ("init_normaliser_count", "normaliser"),
@@ -283,9 +283,9 @@ def _restore_arguments(ppo: PPOConfig, restore: Path | None, resume: bool) -> di
     # a fine-tune whose normaliser or std start changed (a resume restores its own unchanged)
     changed = fine_tune and (ppo.init_normaliser_count, ppo.init_policy_std) != (None, None)
     if from_file:  # a policy file has no value network: the value params start fresh
-        params = (*finetune.policy_file_params(restore, ppo), None)
+        params = (*policy_file_params(restore, ppo), None)
     else:
-        params = finetune.checkpoint_params(restore, ppo) if changed else None
+        params = checkpoint_params(restore, ppo) if changed else None
     return {"restore_checkpoint_path": str(restore) if restore and not (from_file or changed)
             else None,
             "restore_params": params,
