@@ -1,4 +1,4 @@
-"""The README's checks beyond the paper's protocol, in CPU MuJoCo: one JSON line per policy file.
+"""Checks beyond the paper's protocol that the policy cards cite, in CPU MuJoCo: one JSON line a file.
 
   PYTHONPATH=. python benchmarks/cpu_checks.py policies/panda_lift.npz policies/panda_lift_gpu.npz
 

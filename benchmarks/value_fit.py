@@ -8,7 +8,7 @@ Runs the checkpoint's sampled (training) policy for one episode of RUN_DIR's tas
 return G_t = sum_k discount^k r_(t+k) that followed (bootstrapped with V at the episode's end,
 as Brax's GAE treats the time limit; zero after the object leaves the table). Prints one line a
 slice: mean V, mean G, mean and mean absolute V - G, their correlation, mean reward a step.
-A diagnostic for fine-tunes (README, Run log): is the value network they start from accurate?
+A diagnostic for fine-tunes (docs/experiments.md): is the value network they start from accurate?
 """
 
 from mjx_grasp import runtime

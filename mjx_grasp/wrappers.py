@@ -15,7 +15,7 @@ class StaggeredEpisodes(Wrapper):
     Wraps Brax's training wrappers (outside its AutoResetWrapper). Without it every env of a
     fixed-length task starts together and, lacking early ends, stays in step: a PPO iteration
     of k U-step unrolls per env then holds the same k*U consecutive steps of every env's episode
-    (gpu_runs.sh's shape, 4096 envs and one 5-step unroll: steps t..t+4 of 600), and all of its
+    (4096 envs and one 5-step unroll an iteration: steps t..t+4 of 600), and all of its
     updates fit that slice. Here the first episode of each env after a reset ends after a
     uniformly drawn number of steps in [1, episode_length] (Brax marks it as a truncation, which
     its GAE bootstraps); later ones are full length.

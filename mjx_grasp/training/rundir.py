@@ -97,7 +97,7 @@ def evaluated_checkpoints(run_dir: str | Path) -> list[tuple[int, float, Path]]:
 def best_checkpoint(run_dir: str | Path) -> tuple[int, float, Path] | None:
     """The evaluated checkpoint with the highest success rate (the latest of equals), or None.
 
-    Fine-tunes here often peak and then fall (README, Run log), so the newest checkpoint is not
+    Fine-tunes here often peak and then fall (docs/experiments.md), so the newest checkpoint is not
     always the one to keep. With few or redrawn evaluation starts the peak is partly luck: check
     the file it exports (`eval.py --paper`)."""
     return best_of(evaluated_checkpoints(run_dir))
