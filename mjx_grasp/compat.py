@@ -5,10 +5,13 @@ upstream fix is unreleased). `patch_brax()` provides it: the same result (a lead
 copy per device) that `jax.pmap`, which brax still uses, consumes. On a jax that still has the function nothing changes.
 
 It also swaps in `OnceCompiledEvaluator` for Brax's evaluator, whose evaluation program compiled
-twice (see there).
+twice (see there), and with `brax_ppo_on_every_process` lets several processes (jax.distributed)
+take the same steps between epochs.
 """
 
 from __future__ import annotations
+
+import contextlib
 
 import jax
 import numpy as np
@@ -82,3 +85,36 @@ def patch_brax() -> bool:
         return False
     jax.device_put_replicated = device_put_replicated
     return True
+
+
+class _FirstProcessView:
+    """The jax module as Brax's PPO loop sees it inside `brax_ppo_on_every_process`."""
+
+    def __init__(self, real):
+        self._real = real
+
+    def __getattr__(self, name):
+        return getattr(self._real, name)
+
+    @staticmethod
+    def process_index() -> int:
+        return 0
+
+
+@contextlib.contextmanager
+def brax_ppo_on_every_process():
+    """Brax's PPO loop (0.14.2) evaluates, calls policy_params_fn and saves checkpoints on
+    process 0 alone, while the other processes go on to the next epoch and wait for it in the
+    first collective, longer than gloo's CPU collectives allow (30 s), and they can neither be
+    stopped at a target nor join orbax's save. Inside this block the loop takes process 0's
+    path on every process, so all of them evaluate, call back and save between the same two
+    epochs. Its process index serves only that and one seed (`jax.random.fold_in(key, index)`),
+    so the caller gives each process its own seed and the same initial params."""
+    from brax.training.agents.ppo import train as ppo_train
+
+    real = ppo_train.jax
+    ppo_train.jax = _FirstProcessView(real)
+    try:
+        yield
+    finally:
+        ppo_train.jax = real

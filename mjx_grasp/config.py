@@ -63,6 +63,25 @@ class RewardConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class DomainConfig:
+    """Per-env object randomisation in MJX training (mjx_grasp.domain), off by default.
+
+    Not in the paper. Each training and evaluation env draws its own values once, at the start of
+    a run (Brax's randomization_fn), for every object of the scene, and keeps them: the spread a
+    run sees is one draw per env. CPU MuJoCo replay uses the objects as their files describe
+    them; `eval.py --suite objects` replays held-out ones.
+    """
+
+    # uniform factor on each object's geometry (sizes, offsets, rest height); inertia follows
+    object_scale: tuple[float, float] = (1.0, 1.0)
+    # uniform mass of each object, kg; (0, 0): the mass its file gives
+    object_mass: tuple[float, float] = (0.0, 0.0)
+    # uniform sliding friction of each env's object and finger pads, so that the grip has exactly
+    # this friction; (0, 0): the files' (1)
+    object_friction: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
 class TaskConfig:
     """The lift task: scene, control, episode, reward, start-state randomisation."""
 
@@ -84,6 +103,7 @@ class TaskConfig:
     object_xy_range: tuple[float, float] = (0.0, 0.0)  # uniform +- metres in x and y
     object_yaw_range: float = 0.0  # uniform +- radians about z
     object_offset: tuple[float, float] = (0.0, 0.0)  # a fixed shift of the start (Table II)
+    domain: DomainConfig = dataclasses.field(default_factory=DomainConfig)
 
     @property
     def n_substeps(self) -> int:
@@ -129,9 +149,19 @@ def check_ranges(task: TaskConfig) -> None:
     if len(task.object_offset) != 2:
         raise ValueError(f"task.object_offset must be two numbers (x,y), got "
                          f"{','.join(str(v) for v in task.object_offset)}")
+    _check_domain(task.domain)
     if len(task.kv) != 7 or not all(v >= 0 for v in task.kv):
         raise ValueError(f"task.kv must be seven gains of 0 or more, got "
                          f"{','.join(str(v) for v in task.kv)}")
+
+
+def _check_domain(domain: DomainConfig) -> None:
+    for name, off in (("object_scale", (1.0, 1.0)), ("object_mass", (0.0, 0.0)),
+                      ("object_friction", (0.0, 0.0))):
+        values = tuple(getattr(domain, name))
+        if values != off and not (len(values) == 2 and 0 < values[0] <= values[1]):
+            raise ValueError(f"task.domain.{name} must be two numbers 0 < low <= high (or "
+                             f"{off[0]:g},{off[1]:g}: off), got {','.join(map(str, values))}")
 
 
 def _coerce(value: Any, annotation: Any, name: str) -> Any:

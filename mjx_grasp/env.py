@@ -30,7 +30,18 @@ class PandaLift(Env):
     def __init__(self, config: TaskConfig | None = None, overrides: Mapping[str, Any] | None = None):
         xla.warn_if_slow_on_cpu()
         self.config, self.mj_model, self.ids, self.rules = task.build(config, overrides)
-        self.mjx_model = mjx.put_model(self.mj_model)
+        # On this process's own device: with several processes (jax.distributed) the default,
+        # jax.devices()[0], belongs to the first one, and another's programs cannot read it.
+        self.mjx_model = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
+
+    @property
+    def sys(self) -> mjx.Model:
+        """The MJX model, by the name Brax's domain-randomisation wrapper swaps per env."""
+        return self.mjx_model
+
+    @sys.setter
+    def sys(self, model: mjx.Model) -> None:
+        self.mjx_model = model
 
     @property
     def observation_size(self) -> int:
@@ -69,6 +80,8 @@ class PandaLift(Env):
             jax.random.uniform(k_yaw, (), minval=-1.0, maxval=1.0),
             choice,
             jp,
+            # each object's rest pose: its own file's, or a randomised model's (mjx_grasp.domain)
+            jp.reshape(self.mjx_model.qpos0[self.ids.object_qpos_adr:], (-1, 7)),
         )
         return self.state_of(self.reset_data(qpos, choice))
 

@@ -183,36 +183,41 @@ def mjx_episode_outcomes(env, state, act: Callable):
     return ok, lift, dist
 
 
-def mjx_trials(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0) -> list[dict[str, np.ndarray]]:
-    """Each case's trials replayed in MJX: the same start states (drawn by the CPU twin's code with
-    the same seeds), the same policy, all trials of a case in one batch. One compiled program per
-    object scene. Per case, arrays over its trials: "success" (at the episode's last step, as
-    run_trial counts it), "max_lift" and "final_grip_to_object" (m)."""
+def mjx_replay(policy: NumpyPolicy, config: TaskConfig, seeds: Sequence[int],
+               programs: dict | None = None) -> dict[str, np.ndarray]:
+    """Episodes of `config` from `seeds` in batched MJX: the same start states as replay() (drawn
+    by the CPU twin's code with the same seeds), the same policy, all in one batch. `programs`
+    keeps one compiled program per object scene across calls. Arrays over the episodes: "success"
+    (at the episode's last step, as run_trial counts it), "max_lift" and "final_grip_to_object"
+    (m)."""
     import jax
     import jax.numpy as jp
 
     from mjx_grasp.env import PandaLift
 
-    def act(obs):
-        return policy(obs, jp)
+    programs = {} if programs is None else programs
+    key = (config.object, config.object_xml, config.objects)
+    if key not in programs:
+        # the start noise is drawn on the CPU below; the env only has to hold the scene
+        env = PandaLift(override(config, {"joint_noise": 0.0, "object_offset": (0.0, 0.0),
+                                          "object_xy_range": (0.0, 0.0), "object_yaw_range": 0.0}))
+        programs[key] = jax.jit(lambda qpos, env=env: mjx_episode_outcomes(
+            env, mjx_states_at(env, qpos), lambda obs: policy(obs, jp)))
+    twin = CpuTwin(config)
+    starts = []
+    for s in seeds:
+        twin.reset(np.random.default_rng(s))
+        starts.append(np.array(twin.data.qpos, dtype=np.float32))
+    ok, lift, dist = (np.asarray(a) for a in programs[key](jp.asarray(np.stack(starts))))
+    return {"success": ok > 0.5, "max_lift": lift, "final_grip_to_object": dist}
 
-    envs: dict[tuple, Any] = {}
-    results = []
-    for case in cases:
-        config = case_config(policy, case)
-        key = (config.object, config.object_xml)
-        if key not in envs:
-            env = PandaLift(override(config, {"joint_noise": 0.0, "object_offset": (0.0, 0.0)}))
-            envs[key] = jax.jit(
-                lambda qpos, env=env: mjx_episode_outcomes(env, mjx_states_at(env, qpos), act))
-        twin = CpuTwin(config)
-        starts = []
-        for i in range(case.trials):
-            twin.reset(np.random.default_rng(seed + i))
-            starts.append(np.array(twin.data.qpos, dtype=np.float32))
-        ok, lift, dist = (np.asarray(a) for a in envs[key](jp.asarray(np.stack(starts))))
-        results.append({"success": ok > 0.5, "max_lift": lift, "final_grip_to_object": dist})
-    return results
+
+def mjx_trials(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0) -> list[dict[str, np.ndarray]]:
+    """Each case's trials replayed in MJX (see mjx_replay), one compiled program per object
+    scene."""
+    programs: dict = {}
+    return [mjx_replay(policy, case_config(policy, case), range(seed, seed + case.trials),
+                       programs) for case in cases]
 
 
 def mjx_success_rates(policy: NumpyPolicy, cases: Sequence[Case], seed: int = 0) -> list[float]:

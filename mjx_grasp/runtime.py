@@ -34,3 +34,50 @@ def import_mjx_quietly() -> None:
     with contextlib.redirect_stdout(io.StringIO()):
         import brax.envs.base  # noqa: F401
         from mujoco import mjx  # noqa: F401
+
+
+def start_distributed(argv: list[str]) -> None:
+    """jax.distributed, when argv asks for it (--coordinator HOST:PORT --num-processes N
+    --process-id I, or --coordinator auto: JAX reads them from Slurm's, Open MPI's or
+    Kubernetes' environment): before anything makes a JAX array, so train.py calls it before
+    importing mujoco.mjx or the trainer. On CPUs the collectives go through gloo. Bad flags or
+    a coordinator that cannot be reached: one line on stderr, exit 2."""
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(add_help=False)
+    for flag, kind in (("--coordinator", str), ("--num-processes", int), ("--process-id", int)):
+        parser.add_argument(*sorted({flag, "--" + flag[2:].replace("-", "_")}), type=kind)
+    try:
+        args, _ = parser.parse_known_args(argv)
+    except SystemExit:
+        return  # train.py's own parser reports the flags' errors
+    if args.coordinator is None:
+        return
+
+    def fail(message):
+        sys.stderr.write(f"train.py: error: {message}\n")
+        sys.exit(2)
+
+    auto = args.coordinator == "auto"
+    if not auto and (args.num_processes is None or args.process_id is None):
+        fail("--coordinator needs --num-processes and --process-id (or: --coordinator auto)")
+    if not auto and (args.num_processes < 1 or not 0 <= args.process_id < args.num_processes):
+        fail(f"--process-id must be in 0..{args.num_processes - 1}, got {args.process_id}")
+    import jax
+
+    if not xla.gpu_likely():
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    try:
+        if auto:
+            jax.distributed.initialize()
+        else:
+            jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+        from jax.experimental import multihost_utils
+
+        # A first collective while all processes stand at the same point sets up the
+        # cross-process context, whose set-up wait is short (30 s with gloo).
+        multihost_utils.sync_global_devices("mjx_grasp start")
+    except Exception as err:  # connection refused, timeout: one line for the user
+        fail(f"jax.distributed could not start at {args.coordinator}: "
+             f"{str(err).splitlines()[0]}")

@@ -15,7 +15,11 @@ SCENE_DIR = Path(__file__).resolve().parent.parent / "scenes"
 SCENE_XML = SCENE_DIR / "panda_lift.xml"
 OBJECT_DIR = SCENE_DIR / "objects"
 #: The paper's Table I objects, each a file in scenes/objects.
-OBJECTS = ("cube", "small_cube", "cylinder", "screwdriver")
+TABLE_I_OBJECTS = ("cube", "small_cube", "cylinder", "screwdriver")
+#: Not in the paper: more shapes for training on a family of objects (task.objects), each a file
+#: in scenes/objects. With the cube (a box), the cylinder and the screwdriver (a two-part tool).
+FAMILY_OBJECTS = ("sphere", "capsule", "cylinder_lying")
+OBJECTS = TABLE_I_OBJECTS + FAMILY_OBJECTS
 #: Where the object's body origin starts on the table (x, y); z comes from its own file.
 OBJECT_START_XY = (0.5, 0.0)
 #: Table top extent (x_min, x_max, y_min, y_max) in metres; the top is at z = 0.

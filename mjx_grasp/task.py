@@ -98,15 +98,19 @@ class TaskRules:
         return xp.concatenate([tau, self.finger_target(a)[..., None]], axis=-1).astype(xp.float32)
 
     # ---- reset -------------------------------------------------------------------------------
-    def initial_qpos(self, joint_u, object_u, yaw_u, choice, xp):
+    def initial_qpos(self, joint_u, object_u, yaw_u, choice, xp, rest_qpos=None):
         """The start configuration from uniform draws in [-1, 1] (joint_u (7,), object_u (2,),
         yaw_u ()) and the index of the object put on the table (the others are parked). With the
-        default config (no noise, one object) it is the keyframe "home"."""
+        default config (no noise, one object) it is the keyframe "home". rest_qpos (K, 7): each
+        object's pose at rest on the table (default: as its file has it; a randomised size
+        changes its height)."""
         cfg, ids = self.config, self.ids
         home = xp.asarray(ids.home_qpos, dtype=xp.float32)
         arm = home[:7] + joint_u * cfg.joint_noise * (self.joint_high - self.joint_low)
         arm = xp.clip(arm, self.joint_low, self.joint_high)
-        rest = xp.asarray(ids.object_rest_qpos, dtype=xp.float32)[choice]
+        rests = xp.asarray(ids.object_rest_qpos if rest_qpos is None else rest_qpos,
+                           dtype=xp.float32)
+        rest = rests[choice]
         xy = rest[:2] + xp.asarray(cfg.object_offset, dtype=xp.float32)
         xy = xy + object_u * xp.asarray(cfg.object_xy_range, dtype=xp.float32)
         half_yaw = 0.5 * yaw_u * cfg.object_yaw_range
@@ -115,7 +119,9 @@ class TaskRules:
         placed = xp.concatenate([xy, rest[2:3], quat_mul(yaw, rest[3:7], xp)])
         k = len(ids.object_bodies)
         on_table = (xp.arange(k) == choice)[:, None]
-        objects = xp.where(on_table, placed[None, :], xp.asarray(ids.object_park_qpos, dtype=xp.float32))
+        park = xp.concatenate([xp.asarray(ids.object_park_qpos[:, :2], dtype=xp.float32),
+                               rests[:, 2:]], axis=1)
+        objects = xp.where(on_table, placed[None, :], park)
         return xp.concatenate([arm, home[7:9], xp.reshape(objects, (-1,))]).astype(xp.float32)
 
     def initial_userdata(self, object_start_z, choice, xp):

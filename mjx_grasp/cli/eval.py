@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from mjx_grasp import evaluation, policy_file, runtime, scene, task
+from mjx_grasp import evaluation, policy_file, runtime, scene, suite, task
 from mjx_grasp.cli import OneLineParser, fail
 from mjx_grasp.config import check_ranges, default_config, override
 
@@ -22,7 +22,7 @@ def eval_parser() -> argparse.ArgumentParser:
         description="Replay a policy file in CPU MuJoCo (no GPU, no JAX needed) and report success.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--policy", default=str(DEFAULT_POLICY), help="policy .npz file")
-    parser.add_argument("--object", default="cube", choices=scene.OBJECTS, help="Table I object")
+    parser.add_argument("--object", default="cube", choices=scene.OBJECTS, help="object: a Table I one or one of the family")
     parser.add_argument("--object-xml", default=None, metavar="FILE",
                         help="your own object: an MJCF file with a body that has a free joint")
     parser.add_argument("--trials", type=int, default=10, help="episodes to run")
@@ -39,8 +39,12 @@ def eval_parser() -> argparse.ArgumentParser:
                              "squashed Gaussian (default: the file's own, else tanh_mean)")
     parser.add_argument("--paper", action="store_true",
                         help="run the paper's Tables I and II and print them beside its numbers")
+    parser.add_argument("--suite", default=None, choices=("objects",),
+                        help="objects: the held-out objects (mjx_grasp/suite.py), a table per "
+                             "object family")
     parser.add_argument("--mjx", action="store_true",
-                        help="with --paper: also run every case in batched MJX (needs JAX)")
+                        help="with --paper or --suite: also run every case in batched MJX "
+                             "(needs JAX)")
     return parser
 
 
@@ -116,13 +120,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = eval_parser()
     args = parser.parse_args(argv)
     policy = checked_policy(parser.prog, args)
-    if not args.paper:
+    if args.paper and args.suite:
+        fail(parser.prog, "--paper and --suite are two protocols: give one of them")
+    if args.mjx and not (args.paper or args.suite):
+        fail(parser.prog, "--mjx goes with --paper or --suite")
+    if not (args.paper or args.suite):
         return run_case(parser.prog, args, policy)
     if args.mjx:
         runtime.import_mjx_quietly()
     say = None if args.json else (lambda s: print(f"  running {s}", file=sys.stderr))
     if say:
         say(f"policy {args.policy}")
+    if args.suite:
+        result = suite.run(policy, with_mjx=args.mjx, progress=say)
+        print(json.dumps({"policy": args.policy, "action_rule": policy.action_rule, **result})
+              if args.json else suite.format_table(result))
+        return 0
     tables = evaluation.paper_protocol(policy, args.seed, with_mjx=args.mjx, progress=say)
     if args.json:
         print(json.dumps({"policy": args.policy, "action_rule": policy.action_rule,

@@ -16,7 +16,7 @@ from typing import Any, Sequence
 
 import jax
 
-from mjx_grasp import imitation, policy_file, presets, task, training, xla
+from mjx_grasp import imitation, policy_file, presets, task, training
 from mjx_grasp.cli import (
     OneLineParser, add_dataclass_flags, collect, fail, flatten, read_config_file)
 from mjx_grasp.config import TaskConfig, check_ranges, default_config, override
@@ -55,7 +55,8 @@ def train_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     multi = parser.add_argument_group("several hosts (jax.distributed; run one process per host)")
     multi.add_argument("--coordinator", metavar="HOST:PORT", default=None,
-                       help="address of process 0; turns on multi-process training")
+                       help="address of process 0, or 'auto' (from Slurm, Open MPI or "
+                            "Kubernetes); turns on multi-process training")
     multi.add_argument("--num-processes", type=int, default=None, help="processes in all")
     multi.add_argument("--process-id", type=int, default=None, help="this process, 0..N-1")
     add_dataclass_flags(parser.add_argument_group("PPO (Brax)"), training.PPOConfig)
@@ -122,9 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return imitate_main(argv[1:])
     parser = train_parser()
     args = parser.parse_args(argv)
-    prog = parser.prog
-    if args.coordinator is not None:
-        start_distributed(prog, args.coordinator, args.num_processes, args.process_id)
+    prog = parser.prog  # (--coordinator has started jax.distributed already: train.py)
     if args.resume and args.init_from:
         fail(prog, "--resume and --init-from cannot be combined")
     try:
@@ -146,6 +145,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         fail(prog, str(err))
     except (training.Diverged, training.RunStopped) as err:
         print(f"train.py: stopped: {err}; {resume_hint(run_dir)}", file=sys.stderr)
+        if jax.process_count() > 1:
+            # jax.distributed's shutdown at exit waits for every process, a lost one for its
+            # heartbeat timeout, and then aborts with a page of C++ log: leave without it.
+            sys.stderr.flush()
+            sys.stdout.flush()
+            os._exit(1)
         return 1
     except KeyboardInterrupt:
         print(f"\ntrain.py: interrupted; outputs are in {run_dir}; {resume_hint(run_dir)}",
@@ -206,25 +211,6 @@ def stop_on_sigterm(run_dir) -> None:
                     os._exit(143)
 
     threading.Thread(target=watch, args=(reader, writer), name="sigterm-watch", daemon=True).start()
-
-
-def start_distributed(prog: str, coordinator: str, num_processes, process_id) -> None:
-    """jax.distributed over the given coordinator; on CPUs the collectives go through gloo."""
-    if num_processes is None or process_id is None:
-        fail(prog, "--coordinator needs --num-processes and --process-id")
-    if num_processes < 1 or not 0 <= process_id < num_processes:
-        fail(prog, f"--process-id must be in 0..{num_processes - 1}, got {process_id}")
-    if not xla.gpu_likely():
-        jax.config.update("jax_cpu_collectives_implementation", "gloo")
-    try:
-        jax.distributed.initialize(coordinator, num_processes, process_id)
-        from jax.experimental import multihost_utils
-
-        # A first collective while all processes stand at the same point sets up the
-        # cross-process context, whose set-up wait is short (30 s with gloo).
-        multihost_utils.sync_global_devices("mjx_grasp start")
-    except Exception as err:  # connection refused, timeout: one line for the user
-        fail(prog, f"jax.distributed could not start at {coordinator}: {str(err).splitlines()[0]}")
 
 
 def export_main(argv: Sequence[str]) -> int:

@@ -13,8 +13,9 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import numpy as np
 
-from mjx_grasp import compat, evaluation, policy_file, scene, scripted, wrappers
+from mjx_grasp import compat, domain, evaluation, policy_file, scene, scripted, wrappers
 from mjx_grasp.config import TaskConfig
 from mjx_grasp.env import PandaLift
 from mjx_grasp.training.finetune import checkpoint_params, policy_file_params
@@ -23,11 +24,13 @@ from mjx_grasp.training.config import (
     ConfigError, PPOConfig, RunConfig, epochs_left, eval_interval, run_config_from_overrides,
     validate, with_budget)
 from mjx_grasp.training.networks import network_factory
+from mjx_grasp.training import processes
 from mjx_grasp.training.progress import CompileTimer, RunLogger
 from mjx_grasp.files import write_text
 from mjx_grasp.training.rundir import (
     CHECKSUM_FILE, all_finite, best_checkpoint, checkpoint_dir, checkpoints, good_checkpoint,
-    latest_checkpoint, leg_summary_name, load_run_config, read_summary, write_checksum)
+    latest_checkpoint, leg_summary_name, load_run_config, params_digest, read_summary,
+    write_checksum)
 
 #: PPOConfig fields that train() hands to Brax itself (the others pass by name, unchanged).
 SET_HERE = ("num_timesteps", "seed", "num_evals", "learning_rate_schedule", "learning_rate_min",
@@ -157,7 +160,7 @@ def _check_writable(run_dir: Path) -> None:
     made, as the run would make it)."""
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
-        probe = run_dir / ".mjx_grasp_write_check"
+        probe = run_dir / f".mjx_grasp_write_check-{jax.process_index()}"
         probe.write_text("")
         probe.unlink()
     except OSError as err:
@@ -176,11 +179,13 @@ def _write_config(run_dir: Path, config: RunConfig, start_step: int, restore: Pa
             "devices": [str(d.device_kind) for d in devices], "platform": devices[0].platform,
             "processes": jax.process_count()}
     text = json.dumps(meta, indent=2, sort_keys=True)
+    if not lead:  # the first process writes the run's files
+        return meta
     if not resume:
         write_text(run_dir / "config.json", text)
         return meta
     write_text(run_dir / f"resume-{start_step}.json", text)
-    if new_budget and lead:  # the new budget is the run's from now on
+    if new_budget:  # the new budget is the run's from now on
         _, saved = load_run_config(run_dir)
         saved["ppo"] = meta["ppo"]
         write_text(run_dir / "config.json", json.dumps(saved, indent=2, sort_keys=True))
@@ -188,7 +193,13 @@ def _write_config(run_dir: Path, config: RunConfig, start_step: int, restore: Pa
 
 
 class _Callbacks:
-    """Brax's progress_fn and policy_params_fn: logging, milestones, the target, checkpoints."""
+    """Brax's progress_fn and policy_params_fn: logging, milestones, the target, checkpoints.
+
+    With several processes every one of them makes these calls between the same two epochs
+    (compat.brax_ppo_on_every_process): evaluations are averaged over the processes, orbax saves
+    each checkpoint with all of them (the first one writing), and a stop or a failure on any
+    process ends every one after the same epoch.
+    """
 
     def __init__(self, run_dir: Path, ppo: PPOConfig, task_cfg: TaskConfig, start_step: int,
                  net_config, logger: RunLogger, timer: CompileTimer, lead: bool):
@@ -199,20 +210,23 @@ class _Callbacks:
         self.reached: dict[str, dict[str, float]] = {}
         self.wall_start = time.time()
         self.pending: RunStopped | None = None  # a failure met inside an epoch
+        self.last_params = None
 
     def progress(self, step, metrics) -> None:
         """Brax calls this for training metrics from inside its jitted epoch (a host callback,
         where an exception would become an XLA runtime error), and for evaluations between
         epochs. A failure found inside an epoch is kept for params() at the epoch's end."""
+        kind = "eval" if any(k.startswith("eval/") for k in metrics) else "train"
+        if kind == "eval":  # between epochs, on every process: a collective is safe here
+            metrics = processes.mean_of(metrics, "eval/")
         if self.pending is not None:
             return
-        kind = "eval" if any(k.startswith("eval/") for k in metrics) else "train"
         try:
             record = self.logger.log(kind, step, metrics)
         except OSError as err:
             self.pending = RunStopped(f"{err.filename or 'metrics'} could not be written "
                                       f"({err.strerror or err})")
-            if kind == "train":
+            if kind == "train" or processes.several():  # the others must stop with it
                 request_stop()
                 return
             raise self.pending from None
@@ -233,41 +247,66 @@ class _Callbacks:
             raise _TargetReached
 
     def params(self, step, make_policy, params) -> None:
-        from brax.training.agents.ppo import checkpoint as ppo_checkpoint
-
-        if self.pending is not None:
+        if self.pending is not None and not processes.several():
             raise self.pending
         total = self.start_step + int(step)
         self.last_step = total
-        if int(step) == 0 or not self.lead:
+        if int(step) == 0:
             return  # the start: nothing learned yet (or the restored params, already on disk)
-        if not all_finite(params):
+        self.last_params = params
+        if not all_finite(params):  # (the same on every process: the params are)
             last = self.last_ckpt or latest_checkpoint(self.run_dir)
             raise Diverged(f"training diverged by step {total} (non-finite params); nothing from "
                            f"then on was saved; the last good checkpoint is "
                            f"{last if last else 'none (the run saved none)'}")
-        if jax.process_count() > 1:
-            # orbax's save waits for every process, but Brax calls this on process 0 only: write
-            # the policy file (plain NumPy) instead of a resumable checkpoint.
-            policy_file.export_params(self.run_dir / "policy.npz", params, self.task_cfg,
-                                      training={"env_steps": total,
-                                                "processes": jax.process_count()},
-                                      action_rule=self.ppo.eval_action_rule,
-                                      obs_std_floor=self.ppo.obs_std_floor,
-                                      obs_clip=self.ppo.obs_clip)
-        else:
-            path = checkpoint_dir(self.run_dir) / f"{total:012d}"
-            # no checksum until the save is whole: a save cut short reads as damaged
-            (path / CHECKSUM_FILE).unlink(missing_ok=True)
-            try:
-                ppo_checkpoint.save(checkpoint_dir(self.run_dir), total, params, self.net_config)
-                write_checksum(path, params)
-            except Exception as err:  # a full disk, a read-only directory: orbax's many kinds
-                raise RunStopped(f"checkpoint {total} could not be written ({_first_line(err)})"
-                                 ) from None
-            self.last_ckpt = path
-        if stop_requested():
+        saved = self._save(total, params)  # (every process takes part in orbax's save)
+        failure = self.pending or saved
+        failed, stop = processes.any_of(failure is not None, stop_requested())
+        if failed:
+            raise failure or RunStopped(f"another process could not go on at step {total}")
+        if stop:
             raise KeyboardInterrupt  # after the save, before this epoch's evaluation
+
+    def _save(self, total: int, params) -> RunStopped | None:
+        """Checkpoint `total` with its checksum; the failure, if any (a full disk, a read-only
+        directory: orbax's many kinds of error), as a RunStopped."""
+        from brax.training.agents.ppo import checkpoint as ppo_checkpoint
+
+        path = checkpoint_dir(self.run_dir) / f"{total:012d}"
+        try:
+            if self.lead:
+                # no checksum until the save is whole: a save cut short reads as damaged
+                (path / CHECKSUM_FILE).unlink(missing_ok=True)
+                path.mkdir(parents=True, exist_ok=True)  # before another process looks for it
+            error = None
+        except OSError as err:
+            error = err
+        if processes.any_of(error is not None)[0]:
+            return RunStopped(f"checkpoint {total} could not be written "
+                              f"({_first_line(error) if error else 'on another process'})")
+        try:
+            if processes.several():  # orbax refuses each process's own jax.Arrays then
+                params = host_arrays(params)
+            ppo_checkpoint.save(checkpoint_dir(self.run_dir), total, params, self.net_config)
+            if self.lead:
+                write_checksum(path, params)
+        except Exception as err:
+            return RunStopped(f"checkpoint {total} could not be written ({_first_line(err)})")
+        self.last_ckpt = path
+        return None
+
+
+def host_arrays(params):
+    """Brax's params as NumPy arrays, its UInt64 step count as the {hi, lo} dict that its
+    checkpoint loader reads back (UInt64 itself turns whatever it holds into jax.Arrays)."""
+    from brax.training.types import UInt64
+
+    def leaf(x):
+        if isinstance(x, UInt64):
+            return {"hi": np.asarray(x.hi), "lo": np.asarray(x.lo)}
+        return np.asarray(x)
+
+    return jax.tree.map(leaf, params, is_leaf=lambda x: isinstance(x, UInt64))
 
 
 def _start_states(ppo: PPOConfig, task_cfg: TaskConfig):
@@ -305,11 +344,9 @@ def brax_arguments(ppo: PPOConfig, task_cfg: TaskConfig, start_step: int,
     epochs = epochs_left(interval, start_step, ppo.num_timesteps)
     return {name: getattr(ppo, name) for name in sorted(same)} | {
         "num_timesteps": epochs * interval,
-        "seed": ppo.seed + start_step,  # a resumed run draws fresh episodes
+        # a resumed run draws fresh episodes; each process its own (processes.seed)
+        "seed": processes.seed(ppo.seed + start_step),
         "num_evals": epochs + 1,  # + the evaluation Brax runs before training
-        # Brax evaluates on process 0 alone, and the others would wait for it at their next
-        # collective longer than CPU (gloo) collectives allow (30 s).
-        "run_evals": jax.process_count() == 1,
         "episode_length": task_cfg.episode_length,
         "max_devices_per_host": ppo.devices,
         "learning_rate_schedule": schedule,
@@ -389,6 +426,35 @@ def _first_line(err: BaseException) -> str:
     return text.splitlines()[0][:200] if text else type(err).__name__
 
 
+def _run_brax(ppo_train, arguments: dict[str, Any], calls: _Callbacks):
+    """Brax's ppo.train with the callbacks: (make_policy, params, stopped at the target,
+    interrupted, the failure that stopped it or None)."""
+    stopped_early = interrupted = False
+    failure: Diverged | RunStopped | None = None
+    make_policy = params = None
+    try:
+        with compat.brax_ppo_on_every_process():
+            make_policy, params, _ = ppo_train.train(
+                progress_fn=calls.progress, policy_params_fn=calls.params, **arguments)
+    except _TargetReached:
+        stopped_early = True
+    except KeyboardInterrupt:  # Ctrl-C, or a stop request (train.py's SIGTERM handler)
+        interrupted = True
+    except (Diverged, RunStopped) as err:
+        failure = err
+    except processes.ProcessLost as err:
+        failure = RunStopped(str(err))
+    except (jax.errors.JaxRuntimeError, ValueError) as err:  # in an epoch's collective
+        if not processes.several() or (type(err) is ValueError and "Gloo" not in str(err)):
+            raise
+        failure = RunStopped(str(processes.lost(err)))
+    finally:
+        _stop_requested.clear()
+        calls.timer.active = False
+        calls.logger.close()
+    return make_policy, params, stopped_early, interrupted, failure
+
+
 def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = False,
           init_from: str | Path | None = None, show_progress: bool = True,
           num_timesteps: Any = None) -> TrainResult:
@@ -404,17 +470,16 @@ def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = F
     run_dir = Path(os.path.abspath(run_dir))  # orbax saves to absolute paths only
     config, start_step, restore = prepare_run(run_dir, config, resume, init_from, num_timesteps)
     ppo, task_cfg = config.ppo, config.task
-    # With several processes (jax.distributed), the first one writes the run's files; Brax runs the
-    # evaluations and callbacks there too.
-    lead = jax.process_index() == 0
+    lead = jax.process_index() == 0  # (jax.distributed) it writes the run's files
     jax.config.update("jax_default_matmul_precision", ppo.matmul_precision)
     enable_compile_cache()
     compat.patch_brax()
     from brax.training.agents.ppo import checkpoint as ppo_checkpoint
     from brax.training.agents.ppo import train as ppo_train
 
-    if not lead:
-        run_dir = run_dir / f"process-{jax.process_index()}"  # its own training-metric log only
+    # each process logs its own training metrics and summary; the first one in run_dir itself
+    own_dir = run_dir if lead else run_dir / f"process-{jax.process_index()}"
+    own_dir.mkdir(parents=True, exist_ok=True)
     checkpoint_dir(run_dir).mkdir(parents=True, exist_ok=True)
     interval = run_interval(run_dir, ppo, resume)
     meta = _write_config(run_dir, config, start_step, restore, resume, num_timesteps is not None,
@@ -424,36 +489,30 @@ def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = F
     net_config = ppo_checkpoint.network_config(
         observation_size=env.observation_size, action_size=env.action_size,
         normalize_observations=ppo.normalize_observations, network_factory=factory)
-    logger = RunLogger(run_dir, ppo.num_timesteps, start_step, show_progress and lead)
+    logger = RunLogger(own_dir, ppo.num_timesteps, start_step, show_progress and lead)
     timer = CompileTimer()
     calls = _Callbacks(run_dir, ppo, task_cfg, start_step, net_config, logger, timer, lead)
-    stopped_early = interrupted = False
-    failure: Diverged | RunStopped | None = None
-    make_policy = params = None
-    try:
-        make_policy, params, _ = ppo_train.train(
-            environment=env, eval_env=eval_env, network_factory=factory,
-            wrap_env_fn=wrappers.training_wrap_fn(env, ppo.stagger_episodes,
-                                                  _start_states(ppo, task_cfg)),
-            progress_fn=calls.progress, policy_params_fn=calls.params,
-            **brax_arguments(ppo, task_cfg, start_step, interval),
-            **_restore_arguments(ppo, restore, resume))
-    except _TargetReached:
-        stopped_early = True
-    except KeyboardInterrupt:  # Ctrl-C, or a stop request (train.py's SIGTERM handler)
-        interrupted = True
-    except (Diverged, RunStopped) as err:
-        failure = err
-    finally:
-        _stop_requested.clear()
-        timer.active = False
-        logger.close()
+    arguments = dict(
+        environment=env, eval_env=eval_env, network_factory=factory,
+        wrap_env_fn=wrappers.training_wrap_fn(env, ppo.stagger_episodes,
+                                              _start_states(ppo, task_cfg)),
+        **brax_arguments(ppo, task_cfg, start_step, interval),
+        **_restore_arguments(ppo, restore, resume))
+    if domain.is_active(task_cfg.domain):
+        arguments["randomization_fn"] = domain.randomization_fn(env.mj_model, env.ids,
+                                                                task_cfg.domain)
+    if processes.several() and restore is None:  # each process has its own seed: same start
+        arguments |= first_process_params(ppo_train, arguments, ppo.seed)
+    make_policy, params, stopped_early, interrupted, failure = _run_brax(ppo_train, arguments,
+                                                                          calls)
     leg = _leg_record(calls, logger, timer, time.time() - calls.wall_start, stopped_early,
                       interrupted or failure is not None, meta)
+    if processes.several() and failure is None and not interrupted:
+        failure = _check_same_params(leg, params if params is not None else calls.last_params)
     if failure is not None:
         leg["failure"] = str(failure)
     try:
-        summary = _write_summaries(run_dir, leg, resume)
+        summary = _write_summaries(own_dir, leg, resume)
     except OSError:
         if failure is None:
             raise
@@ -467,6 +526,25 @@ def train(run_dir: str | Path, config: RunConfig | None = None, resume: bool = F
                                                      ppo.seed)
         write_text(run_dir / leg_summary_name(None), json.dumps(summary, indent=2))
     return TrainResult(run_dir, calls.last_step, calls.last_ckpt, summary, params, make_policy)
+
+
+def first_process_params(ppo_train, arguments: dict[str, Any], run_seed: int) -> dict[str, Any]:
+    """Brax's restore arguments for a new run over several processes: the initial params that
+    the run's seed gives (Brax builds them and trains nothing), the same on every process,
+    which then train from them with their own seeds."""
+    _, params, _ = ppo_train.train(**{**arguments, "num_timesteps": 0, "seed": run_seed})
+    return {"restore_params": params, "restore_value_fn": True}
+
+
+def _check_same_params(leg: dict[str, Any], params) -> RunStopped | None:
+    """Record the final params' digest in the leg; a RunStopped if the processes differ."""
+    digest = params_digest(params) if params is not None else "00" * 32
+    leg["params_sha256"] = digest
+    leg["same_params_on_every_process"] = processes.same_everywhere(digest)
+    if leg["same_params_on_every_process"]:
+        return None
+    return RunStopped("the processes ended with different params (sha256 "
+                      f"{digest[:12]}... here): the run's checkpoints are the first process's")
 
 
 def mean_training_speed(last_eval: dict, start_step: int) -> float | None:
