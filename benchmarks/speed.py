@@ -52,6 +52,8 @@ import numpy as np  # noqa: E402
 
 #: The scene's solver settings before they were lowered (MuJoCo's defaults).
 OLD_SOLVER = {"iterations": 100, "ls_iterations": 50}
+#: The scene's solver with elliptic friction cones (task.friction_cone), for --cones.
+ELLIPTIC = {"cone": mujoco.mjtCone.mjCONE_ELLIPTIC}
 
 
 def make_env(solver: dict | None = None, objects: tuple[str, ...] = ()):
@@ -68,7 +70,9 @@ def make_env(solver: dict | None = None, objects: tuple[str, ...] = ()):
 
 
 def solver_name(env) -> str:
-    return f"{env.mj_model.opt.iterations}/{env.mj_model.opt.ls_iterations}"
+    elliptic = env.mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    return f"{env.mj_model.opt.iterations}/{env.mj_model.opt.ls_iterations}" + (
+        " elliptic" if elliptic else "")
 
 
 def env_throughput(env, num_envs: int, steps: int) -> dict:
@@ -278,7 +282,7 @@ def timed_replay(twins, policy, seeds, steps: int) -> float:
     return len(seeds) * steps * twins.rules.n_substeps / (time.perf_counter() - t0)
 
 
-def cpu_parts(steps: int) -> list[dict]:
+def cpu_parts(steps: int, solvers: tuple) -> list[dict]:
     from mjx_grasp.policy_file import NumpyPolicy
     from mjx_grasp.replay import CpuTwins
 
@@ -294,7 +298,7 @@ def cpu_parts(steps: int) -> list[dict]:
     one = CpuTwins(count=1)
     controls = recorded_controls(one, random_policy, [0], steps)
     bare = bare_physics_steps_per_s(one, [0], controls)
-    for solver in (None, OLD_SOLVER):
+    for solver in solvers:
         env = make_env(solver)
         for n in (4, 64):
             row = env_throughput(env, n, steps)
@@ -377,8 +381,11 @@ def main() -> int:
     parser.add_argument("--baseline", default=None, metavar="DIR",
                         help="(train) also time the same run with the package of another tree "
                              "(a checkout of an older commit), side by side")
+    parser.add_argument("--cones", action="store_true",
+                        help="(env, cpu) also the scene's solver with elliptic friction cones")
     parser.add_argument("--out", default=None, help="directory for speed.json and speed.md")
     args = parser.parse_args()
+    solvers = (None, OLD_SOLVER) + ((ELLIPTIC,) if args.cones else ())
     if "train" in args.parts:  # the training runs' processes need the card's memory
         os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     objects = tuple(o for o in args.objects.split(",") if o)
@@ -396,10 +403,10 @@ def main() -> int:
 
     if "env" in args.parts:
         for n in args.num_envs:
-            for solver in (None, OLD_SOLVER):
+            for solver in solvers:
                 add(env_throughput(make_env(solver, objects), n, args.steps))
     if "cpu" in args.parts:
-        for row in cpu_parts(args.steps):
+        for row in cpu_parts(args.steps, solvers):
             add(row)
     if "train" in args.parts:
         baseline = Path(args.baseline).resolve() if args.baseline else None

@@ -69,7 +69,8 @@ class DomainConfig:
     Not in the paper. Each training and evaluation env draws its own values once, at the start of
     a run (Brax's randomization_fn), for every object of the scene, and keeps them: the spread a
     run sees is one draw per env. CPU MuJoCo replay uses the objects as their files describe
-    them; `eval.py --suite objects` replays held-out ones.
+    them; `eval.py --suite objects` replays held-out ones. The scripted grasp's start states
+    (`scripted_start_fraction`) are recorded with the objects as their files give them.
     """
 
     # uniform factor on each object's geometry (sizes, offsets, rest height); inertia follows
@@ -97,6 +98,12 @@ class TaskConfig:
     # Action -> desired joint velocity: a * velocity_fraction * datasheet limit. Half the limit keeps
     # the commanded motion well inside what the real robot's controller accepts.
     velocity_fraction: float = 0.5
+    # Not in the paper: the contacts' friction cone, "pyramidal" (the scene's) or "elliptic".
+    # Elliptic cones hold round objects that pyramidal ones let roll or slide out of the round
+    # pads (docs/experiments.md, 2026-12-22: the default policy's held-out cylinders 1/80 ->
+    # 25/80, spheres 1/80 -> 19/80, Tables I and II unchanged in CPU MuJoCo); every GPU figure
+    # in the README was measured with pyramidal ones.
+    friction_cone: str = "pyramidal"
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
     # Start-state randomisation, off by default (the paper resets to one fixed configuration).
     joint_noise: float = 0.0  # uniform, up to this fraction of each joint's range, each way
@@ -149,10 +156,16 @@ def check_ranges(task: TaskConfig) -> None:
     if len(task.object_offset) != 2:
         raise ValueError(f"task.object_offset must be two numbers (x,y), got "
                          f"{','.join(str(v) for v in task.object_offset)}")
+    check_friction_cone(task.friction_cone)
     _check_domain(task.domain)
     if len(task.kv) != 7 or not all(v >= 0 for v in task.kv):
         raise ValueError(f"task.kv must be seven gains of 0 or more, got "
                          f"{','.join(str(v) for v in task.kv)}")
+
+
+def check_friction_cone(cone: str) -> None:
+    if cone not in ("pyramidal", "elliptic"):  # scene.FRICTION_CONES
+        raise ValueError(f"task.friction_cone must be pyramidal or elliptic, got {cone!r}")
 
 
 def _check_domain(domain: DomainConfig) -> None:

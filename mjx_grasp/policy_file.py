@@ -168,6 +168,13 @@ class NumpyPolicy:
         return NumpyPolicy(self.obs_mean, self.obs_std, self.kernels, self.biases, self.activation,
                            {**self.metadata, "action_rule": rule})
 
+    def with_task_changes(self, changes: dict[str, Any]) -> "NumpyPolicy":
+        """The same policy replayed on its task with fields changed (dotted names, e.g.
+        {"friction_cone": "elliptic"}): its metadata's task config gets them."""
+        saved = dict(self.metadata.get("task_config") or {})
+        return NumpyPolicy(self.obs_mean, self.obs_std, self.kernels, self.biases, self.activation,
+                           {**self.metadata, "task_config": {**saved, **changes}})
+
     def __call__(self, obs, xp=np):
         """(..., 46) observations -> (..., 8) actions in [-1, 1], by the policy's action rule.
         `xp` is the array module (jax.numpy runs it inside jitted MJX rollouts)."""

@@ -44,6 +44,10 @@ NUSERDATA = 11
 #: the robot, out of its reach: (x, y) of object k is PARK_X, PARK_Y0 + k * PARK_DY.
 PARK_X, PARK_Y0, PARK_DY = -1.5, -0.9, 0.6
 
+#: task.friction_cone's values: MuJoCo's friction cone models.
+FRICTION_CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
+                  "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
+
 # Object geoms collide with the fingers and palm (contype 2) and with the table (contype 1), never
 # with each other (contype 0): objects parked side by side need no pair routines (MJX has none for
 # cylinder-box) and cost no collision checks.

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from mjx_grasp import scene
-from mjx_grasp.config import TaskConfig, default_config, override
+from mjx_grasp.config import TaskConfig, check_friction_cone, default_config, override
 
 #: (name, size) in order. 36 proprioceptive numbers, then 10 about the object.
 OBSERVATION_LAYOUT = (
@@ -270,6 +270,8 @@ def build(config: TaskConfig | None = None, overrides=None):
     """
     config = override(config if config is not None else default_config(), overrides or {})
     model = scene.load_model(config.object, config.object_xml, config.sim_dt, config.objects)
+    check_friction_cone(config.friction_cone)  # a policy file's saved config, unchecked
+    model.opt.cone = scene.FRICTION_CONES[config.friction_cone]
     ids = scene.SceneIds.from_model(model)
     return config, model, ids, TaskRules(config, ids)
 

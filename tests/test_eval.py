@@ -142,3 +142,21 @@ def test_the_committed_policies_lift_the_nominal_cube_in_cpu_mujoco(policy):
     report = json.loads(out.stdout)
     assert report["success_rate"] == 1.0
     assert report["per_trial"][0]["max_lift"] > 0.1
+
+
+def test_the_friction_cone_switch_reaches_the_replayed_scene(policy_path):
+    import mujoco
+
+    from mjx_grasp import task
+    from mjx_grasp.replay import CpuTwin
+
+    policy = policy_file.NumpyPolicy.load(policy_path)
+    elliptic = policy.with_task_changes({"friction_cone": "elliptic"})
+    case = evaluation.Case("c", trials=1)
+    assert CpuTwin(evaluation.case_config(policy, case)).model.opt.cone == \
+        mujoco.mjtCone.mjCONE_PYRAMIDAL
+    assert CpuTwin(evaluation.case_config(elliptic, case)).model.opt.cone == \
+        mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert evaluation.case_config(elliptic, case).episode_length == 40  # the rest kept
+    with pytest.raises(ValueError, match="task.friction_cone must be pyramidal or elliptic"):
+        task.build(overrides={"friction_cone": "round"})

@@ -37,6 +37,9 @@ def eval_parser() -> argparse.ArgumentParser:
     parser.add_argument("--action-rule", default=None, choices=policy_file.ACTION_RULES,
                         help="deterministic action: tanh of the Gaussian mean, or the mean of the "
                              "squashed Gaussian (default: the file's own, else tanh_mean)")
+    parser.add_argument("--friction-cone", default=None, choices=("pyramidal", "elliptic"),
+                        help="replay with this friction cone (task.friction_cone; default: the "
+                             "file's own)")
     parser.add_argument("--paper", action="store_true",
                         help="run the paper's Tables I and II and print them beside its numbers")
     parser.add_argument("--suite", default=None, choices=("objects",),
@@ -63,6 +66,8 @@ def checked_policy(prog: str, args: argparse.Namespace) -> policy_file.NumpyPoli
         policy.check_task(task.OBSERVATION_SIZE, task.ACTION_SIZE)
         if args.action_rule:
             policy = policy.with_action_rule(args.action_rule)
+        if args.friction_cone:
+            policy = policy.with_task_changes({"friction_cone": args.friction_cone})
         if args.object_xml:
             scene.load_model(object_xml=args.object_xml)  # checks the file before any trial
     except (ValueError, policy_file.PolicyFileError, scene.SceneError) as err:
