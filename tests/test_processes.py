@@ -30,13 +30,14 @@ def cache(tmp_path_factory):
     return tmp_path_factory.mktemp("jax-cache")
 
 
-def start(run_dir, cache, steps: int):
+def start(run_dir, cache, steps: int, resume: bool = False):
     port = free_port()
     env = {**os.environ, "MJX_GRASP_COMPILE_CACHE": str(cache)}
+    run = ["--resume", str(run_dir), "--no-progress"] if resume else ["--run-dir", str(run_dir), *TINY]
     return [subprocess.Popen(
-        [sys.executable, "train.py", "--run-dir", str(run_dir), "--num_timesteps", str(steps),
-         "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(i),
-         *TINY], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        [sys.executable, "train.py", *run, "--num_timesteps", str(steps),
+         "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(i)],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         for i in (0, 1)]
 
 
@@ -53,7 +54,8 @@ def finish(procs):
     return outs
 
 
-def test_two_processes_train_evaluate_checkpoint_and_end_with_the_same_params(tmp_path, cache):
+def test_two_processes_train_evaluate_checkpoint_resume_and_end_with_the_same_params(tmp_path,
+                                                                                   cache):
     run_dir = tmp_path / "run"
     procs = start(run_dir, cache, 120)
     outs = finish(procs)
@@ -65,11 +67,21 @@ def test_two_processes_train_evaluate_checkpoint_and_end_with_the_same_params(tm
     assert lead["final_step"] == other["final_step"] == 120
     assert lead["same_params_on_every_process"] and other["same_params_on_every_process"]
     assert lead["params_sha256"] == other["params_sha256"]
+    first_params = lead["params_sha256"]
     saved = sorted(p.name for p in (run_dir / "checkpoints").iterdir())
     assert saved == ["000000000040", "000000000080", "000000000120"]
     evals = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert [r["step"] for r in evals if r["kind"] == "eval"] == [0, 40, 80, 120]
     assert not (run_dir / "process-1" / "checkpoints").exists()  # one set, the run's
+
+    procs = start(run_dir, cache, 160, resume=True)  # a raised budget: one more epoch
+    for proc, (_, err) in zip(procs, finish(procs)):
+        assert proc.returncode == 0, err[-2000:]
+    lead = json.loads((run_dir / "summary.json").read_text())
+    other = json.loads((run_dir / "process-1" / "summary.json").read_text())
+    assert lead["final_step"] == other["final_step"] == 160
+    assert lead["params_sha256"] == other["params_sha256"] != first_params
+    assert (run_dir / "checkpoints" / "000000000160").is_dir()
 
 
 def test_a_killed_process_ends_the_other_with_one_line(tmp_path, cache):
