@@ -2,6 +2,7 @@
 
   python benchmarks/speed.py env --num_envs 1024 4096 8192 16384    # (a) on a GPU
   python benchmarks/speed.py train                                  # (b) and (c)
+  python benchmarks/speed.py unrolls                                # (b)'s env half alone
   python benchmarks/speed.py cpu                                    # (d) and (e), on a CPU
   python benchmarks/speed.py env cpu --out DIR                      # several parts, one report
 
@@ -54,6 +55,11 @@ import numpy as np  # noqa: E402
 OLD_SOLVER = {"iterations": 100, "ls_iterations": 50}
 #: The scene's solver with elliptic friction cones (task.friction_cone), for --cones.
 ELLIPTIC = {"cone": mujoco.mjtCone.mjCONE_ELLIPTIC}
+SOLVERS = {"scene": None, "old": OLD_SOLVER, "elliptic": ELLIPTIC}
+
+
+#: --domain's draws: the object family's training ranges (experiments/gpu_objects_ft.json).
+DOMAIN = {"object_scale": (0.7, 1.3), "object_mass": (0.04, 0.4), "object_friction": (0.5, 1.2)}
 
 
 def make_env(solver: dict | None = None, objects: tuple[str, ...] = ()):
@@ -75,18 +81,36 @@ def solver_name(env) -> str:
         " elliptic" if elliptic else "")
 
 
-def env_throughput(env, num_envs: int, steps: int) -> dict:
+def batched(env, num_envs: int, domain: bool):
+    """(reset, step) over a batch of envs: vmapped, or each env with its own drawn objects
+    (Brax's domain-randomisation wrapper, as training uses it)."""
+    if not domain:
+        return jax.vmap(env.reset), jax.vmap(env.step)
+    from brax.envs.wrappers.training import DomainRandomizationVmapWrapper
+
+    from mjx_grasp import domain as domain_lib
+    from mjx_grasp.config import DomainConfig
+
+    draws = domain_lib.randomization_fn(env.mj_model, env.ids, DomainConfig(**DOMAIN))
+    wrapper = DomainRandomizationVmapWrapper(
+        env, lambda sys: draws(sys, jax.random.split(jax.random.PRNGKey(7), num_envs)))
+    return wrapper.reset, wrapper.step
+
+
+def env_throughput(env, num_envs: int, steps: int, domain: bool = False) -> dict:
     """(a), (d): one compiled scan of `steps` random-action policy steps over num_envs envs."""
     import jax.numpy as jp
+
+    reset, step = batched(env, num_envs, domain)
 
     def run(state, key):
         def body(s, k):
             action = jax.random.uniform(k, (num_envs, 8), minval=-1.0, maxval=1.0)
-            return jax.vmap(env.step)(s, action), None
+            return step(s, action), None
 
         return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
 
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+    state = jax.jit(reset)(jax.random.split(jax.random.PRNGKey(0), num_envs))
     key = jax.random.PRNGKey(1)
     t0 = time.perf_counter()
     compiled = jax.jit(run).lower(state, key).compile()
@@ -106,6 +130,7 @@ def env_throughput(env, num_envs: int, steps: int) -> dict:
         memory.argument_size_in_bytes + memory.output_size_in_bytes
         + memory.temp_size_in_bytes - memory.alias_size_in_bytes)
     return {"part": "env", "solver": solver_name(env), "objects": len(env.ids.object_bodies),
+            "domain": domain,
             "num_envs": num_envs, "steps": steps, "compile_s": round(compile_s, 2),
             "policy_steps_per_s": round(num_envs * steps / run_s),
             "physics_steps_per_s": round(num_envs * steps * env.rules.n_substeps / run_s),
@@ -333,10 +358,12 @@ def markdown(meta: dict, rows: list[dict]) -> str:
              f"mujoco {meta['mujoco']}", ""]
     env_rows = [r for r in rows if r["part"] in ("env", "cpu_env")]
     if env_rows:
-        lines += ["| envs | solver (iter/ls) | policy steps/s | physics steps/s | compile s | "
-                  "device MB | contact slots |", "|---|---|---|---|---|---|---|"]
+        lines += ["| envs | objects | solver (iter/ls) | policy steps/s | physics steps/s | "
+                  "compile s | device MB | contact slots |", "|---|---|---|---|---|---|---|---|"]
         for r in env_rows:
-            lines.append(f"| {r['num_envs']} | {r['solver']} | {r['policy_steps_per_s']:,} | "
+            objects = f"{r['objects']}" + (", drawn" if r.get("domain") else "")
+            lines.append(f"| {r['num_envs']} | {objects} | {r['solver']} | "
+                         f"{r['policy_steps_per_s']:,} | "
                          f"{r['physics_steps_per_s']:,} | {r['compile_s']} | {r['device_mb']} | "
                          f"{r['contact_slots']} |")
         lines.append("")
@@ -352,6 +379,9 @@ def markdown(meta: dict, rows: list[dict]) -> str:
                          f"iteration ({r['env_steps_per_iteration']:,} env steps) "
                          f"{r['iteration_s']} s, {r['env_share']:.0%} env, "
                          f"{r['updates_share']:.0%} network updates; an evaluation {r['eval_s']:.1f} s")
+        elif r["part"] == "unrolls":
+            lines.append(f"- A PPO iteration's unrolls alone (GPU preset, policy network "
+                         f"included): {r['unroll_env_steps_per_s']:,} env steps/s")
         elif r["part"] == "train_baseline":
             lines.append(f"- PPO training with the baseline tree's package, same config: "
                          f"{r['train_steps_per_s']:,} env steps/s (new/baseline "
@@ -369,7 +399,7 @@ def markdown(meta: dict, rows: list[dict]) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("parts", nargs="+", choices=("env", "train", "cpu"))
+    parser.add_argument("parts", nargs="+", choices=("env", "train", "unrolls", "cpu"))
     parser.add_argument("--num_envs", type=int, nargs="+", default=[1024, 4096, 8192, 16384])
     parser.add_argument("--steps", type=int, default=100, help="policy steps per measurement")
     parser.add_argument("--objects", default="", help="comma-separated: the multi-object scene")
@@ -381,11 +411,17 @@ def main() -> int:
     parser.add_argument("--baseline", default=None, metavar="DIR",
                         help="(train) also time the same run with the package of another tree "
                              "(a checkout of an older commit), side by side")
-    parser.add_argument("--cones", action="store_true",
-                        help="(env, cpu) also the scene's solver with elliptic friction cones")
+    parser.add_argument("--solvers", nargs="+", choices=tuple(SOLVERS), default=["scene", "old"],
+                        help="(env, cpu) the settings measured side by side: the scene's, "
+                             "MuJoCo's defaults (old), the scene's with elliptic friction cones")
+    parser.add_argument("--cones", action="store_true", help="(env, cpu) also --solvers elliptic")
+    parser.add_argument("--domain", action="store_true",
+                        help="(env) each env with its own drawn object sizes, masses and "
+                             "friction (the object family's training ranges)")
     parser.add_argument("--out", default=None, help="directory for speed.json and speed.md")
     args = parser.parse_args()
-    solvers = (None, OLD_SOLVER) + ((ELLIPTIC,) if args.cones else ())
+    names = args.solvers + (["elliptic"] if args.cones and "elliptic" not in args.solvers else [])
+    solvers = tuple(SOLVERS[n] for n in names)
     if "train" in args.parts:  # the training runs' processes need the card's memory
         os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     objects = tuple(o for o in args.objects.split(",") if o)
@@ -404,10 +440,14 @@ def main() -> int:
     if "env" in args.parts:
         for n in args.num_envs:
             for solver in solvers:
-                add(env_throughput(make_env(solver, objects), n, args.steps))
+                add(env_throughput(make_env(solver, objects), n, args.steps, args.domain))
     if "cpu" in args.parts:
         for row in cpu_parts(args.steps, solvers):
             add(row)
+    if "unrolls" in args.parts:  # (b)'s env half alone, without the two training runs
+        env_s, env_steps = unroll_seconds(json.loads(args.train_changes))
+        add({"part": "unrolls", "preset": "gpu", "env_steps": env_steps,
+             "unroll_env_steps_per_s": round(env_steps / env_s)})
     if "train" in args.parts:
         baseline = Path(args.baseline).resolve() if args.baseline else None
         for row in training_parts(args.iterations, args.timeout, json.loads(args.train_changes),
