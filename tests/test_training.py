@@ -56,12 +56,16 @@ def test_training_runs_and_writes_its_outputs(tiny_run):
         assert 0.0 <= r["eval/episode_success_delta"] <= 1.0
     for png in ("reward.png", "success.png"):
         assert (run_dir / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    if sys.platform == "linux":  # every record says how much host memory the run held
+        assert all(r["host/memory_mb"] > 100 for r in records)
     assert list((run_dir / "tensorboard").glob("events.out.tfevents.*"))
     saved = json.loads((run_dir / "config.json").read_text())
     assert saved["ppo"]["num_envs"] == 4 and saved["task"]["episode_length"] == 20
     assert saved["ppo"]["policy_hidden_layer_sizes"] == [64, 64]
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["compile_s"] > 0 and summary["train_steps_per_s"] > 0
+    if sys.platform == "linux":
+        assert summary["legs"][-1]["host_memory_mb"]["last_eval"] == evals[-1]["host/memory_mb"]
     # the run's mean speed: its steps to the last evaluation over Brax's training time there
     assert summary["mean_train_steps_per_s"] == pytest.approx(
         evals[-1]["step"] / evals[-1]["training/walltime"])

@@ -375,6 +375,7 @@ def _leg_record(calls: _Callbacks, logger: RunLogger, timer: CompileTimer, wall:
     start_step = calls.start_step
     evals = [r for r in logger.records if r["kind"] == "eval" and r["step"] >= start_step]
     last = evals[-1] if evals else {}
+    memory = [r["host/memory_mb"] for r in evals if "host/memory_mb" in r]
     return {
         "start_step": start_step, "final_step": calls.last_step,
         "stopped_at_target": stopped_early, "interrupted": interrupted,
@@ -389,6 +390,8 @@ def _leg_record(calls: _Callbacks, logger: RunLogger, timer: CompileTimer, wall:
         "final_eval_reward": last.get("eval/episode_reward"),
         "success_reached": calls.reached, "devices": meta["devices"],
         "processes": meta["processes"], "num_envs": meta["ppo"]["num_envs"],
+        # host memory at the leg's first and last evaluation: a long run's should stay flat
+        "host_memory_mb": {"first_eval": memory[0], "last_eval": memory[-1]} if memory else None,
     }
 
 

@@ -76,6 +76,16 @@ def _clock(seconds: float) -> str:
     return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
 
 
+def host_memory_mb() -> float | None:
+    """This process's resident host memory in MB (Linux's /proc; None where there is none), so
+    that a long run's metrics show whether it grows."""
+    try:
+        resident_pages = int(Path("/proc/self/statm").read_text().split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
+    return round(resident_pages * os.sysconf("SC_PAGE_SIZE") / 2**20, 1)
+
+
 class RunLogger:
     """Progress bar, metrics.jsonl, TensorBoard and the two plots, fed by Brax's callbacks."""
 
@@ -107,6 +117,9 @@ class RunLogger:
     def log(self, kind: str, step: int, metrics: dict[str, Any]) -> dict:
         step = int(step) + self.step_offset
         values = {k: float(v) for k, v in metrics.items() if _is_scalar(v)}
+        memory = host_memory_mb()
+        if memory is not None:
+            values["host/memory_mb"] = memory
         record = {"kind": kind, "step": step, "time": time.time(), **values}
         self.records.append(record)
         self._append(json.dumps(record) + "\n")
