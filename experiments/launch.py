@@ -5,7 +5,8 @@
 Each experiment and seed is one `train.py` process writing runs/experiments/NAME-sN; on a GPU
 they share the card (each takes an equal part of its memory). A run ends at its own target or
 budget, or after --seconds (SIGTERM: it finishes the epoch in flight, its checkpoint and
-summary written, then it is killed 60 s later). With --pack DIR, each run's small files
+summary written; it is killed --grace seconds later, 120 by default: an epoch of the object family
+with its evaluation took over 60 s on an H100). With --pack DIR, each run's small files
 (config, summaries, metrics, plots, policy file, log; no checkpoints) go to DIR/NAME-sN.tgz.
 """
 
@@ -38,6 +39,8 @@ def main() -> int:
     parser.add_argument("names", nargs="+", help="experiment names (files in experiments/)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--seconds", type=float, default=None, help="stop every run after this")
+    parser.add_argument("--grace", type=float, default=120,
+                        help="seconds between the SIGTERM at --seconds and a SIGKILL")
     parser.add_argument("--runs-dir", default=str(ROOT / "runs" / "experiments"))
     parser.add_argument("--pack", default=None, metavar="DIR", help="archive each run's small files here")
     argv = sys.argv[1:]
@@ -66,8 +69,8 @@ def main() -> int:
                                                      stderr=subprocess.STDOUT)))
         print(f"launch.py: {' '.join(cmd[1:])}", flush=True)
     stop_at = float("inf") if args.seconds is None else time.time() + args.seconds
-    # SIGTERM at the deadline (each run ends after its epoch in flight), SIGKILL 60 s later
-    signals = [(stop_at, signal.SIGTERM), (stop_at + 60, signal.SIGKILL)]
+    # SIGTERM at the deadline (each run ends after its epoch in flight), SIGKILL --grace s later
+    signals = [(stop_at, signal.SIGTERM), (stop_at + args.grace, signal.SIGKILL)]
     while any(p.poll() is None for *_, p in procs):
         if signals and time.time() > signals[0][0]:
             for *_, p in procs:

@@ -101,8 +101,9 @@ class TaskConfig:
     # Not in the paper: the contacts' friction cone, "pyramidal" (the scene's) or "elliptic".
     # Elliptic cones hold round objects that pyramidal ones let roll or slide out of the round
     # pads (docs/experiments.md, 2026-12-22: the default policy's held-out cylinders 1/80 ->
-    # 25/80, spheres 1/80 -> 19/80, Tables I and II unchanged in CPU MuJoCo); every GPU figure
-    # in the README was measured with pyramidal ones.
+    # 25/80, spheres 1/80 -> 19/80, Tables I and II unchanged in CPU MuJoCo). They cost MJX
+    # little on a CPU (0.97x) and 0.87x on an H100 (seven objects, drawn, 4096 envs); the README's
+    # GPU figures are pyramidal unless a row says elliptic.
     friction_cone: str = "pyramidal"
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
     # Start-state randomisation, off by default (the paper resets to one fixed configuration).
@@ -163,8 +164,12 @@ def check_ranges(task: TaskConfig) -> None:
                          f"{','.join(str(v) for v in task.kv)}")
 
 
+#: task.friction_cone's values, MuJoCo's friction cone models (mjCONE_PYRAMIDAL, mjCONE_ELLIPTIC).
+FRICTION_CONES = ("pyramidal", "elliptic")
+
+
 def check_friction_cone(cone: str) -> None:
-    if cone not in ("pyramidal", "elliptic"):  # scene.FRICTION_CONES
+    if cone not in FRICTION_CONES:
         raise ValueError(f"task.friction_cone must be pyramidal or elliptic, got {cone!r}")
 
 

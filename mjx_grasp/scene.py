@@ -11,6 +11,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjx_grasp import config
+
 SCENE_DIR = Path(__file__).resolve().parent.parent / "scenes"
 SCENE_XML = SCENE_DIR / "panda_lift.xml"
 OBJECT_DIR = SCENE_DIR / "objects"
@@ -44,9 +46,9 @@ NUSERDATA = 11
 #: the robot, out of its reach: (x, y) of object k is PARK_X, PARK_Y0 + k * PARK_DY.
 PARK_X, PARK_Y0, PARK_DY = -1.5, -0.9, 0.6
 
-#: task.friction_cone's values: MuJoCo's friction cone models.
-FRICTION_CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
-                  "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
+#: task.friction_cone's values (config.FRICTION_CONES) as MuJoCo's enum.
+FRICTION_CONES = {name: getattr(mujoco.mjtCone, f"mjCONE_{name.upper()}")
+                  for name in config.FRICTION_CONES}
 
 # Object geoms collide with the fingers and palm (contype 2) and with the table (contype 1), never
 # with each other (contype 0): objects parked side by side need no pair routines (MJX has none for

@@ -11,7 +11,7 @@ from typing import Sequence
 
 from mjx_grasp import evaluation, policy_file, runtime, scene, suite, task
 from mjx_grasp.cli import OneLineParser, fail
-from mjx_grasp.config import check_ranges, default_config, override
+from mjx_grasp.config import FRICTION_CONES, check_ranges, default_config, override
 
 DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "policies" / "panda_lift.npz"
 
@@ -37,7 +37,7 @@ def eval_parser() -> argparse.ArgumentParser:
     parser.add_argument("--action-rule", default=None, choices=policy_file.ACTION_RULES,
                         help="deterministic action: tanh of the Gaussian mean, or the mean of the "
                              "squashed Gaussian (default: the file's own, else tanh_mean)")
-    parser.add_argument("--friction-cone", default=None, choices=("pyramidal", "elliptic"),
+    parser.add_argument("--friction-cone", default=None, choices=FRICTION_CONES,
                         help="replay with this friction cone (task.friction_cone; default: the "
                              "file's own)")
     parser.add_argument("--paper", action="store_true",
