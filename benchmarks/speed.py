@@ -47,6 +47,8 @@ from mjx_grasp import runtime  # noqa: E402
 
 runtime.configure()
 
+from mjx_grasp import scene  # noqa: E402  (after the set-up above)
+
 import jax  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
@@ -54,12 +56,12 @@ import numpy as np  # noqa: E402
 #: The scene's solver settings before they were lowered (MuJoCo's defaults).
 OLD_SOLVER = {"iterations": 100, "ls_iterations": 50}
 #: The scene's solver with elliptic friction cones (task.friction_cone), for --cones.
-ELLIPTIC = {"cone": mujoco.mjtCone.mjCONE_ELLIPTIC}
+ELLIPTIC = {"cone": scene.FRICTION_CONES["elliptic"]}
 SOLVERS = {"scene": None, "old": OLD_SOLVER, "elliptic": ELLIPTIC}
 
 
-#: --domain's draws: the object family's training ranges (experiments/gpu_objects_ft.json).
-DOMAIN = {"object_scale": (0.7, 1.3), "object_mass": (0.04, 0.4), "object_friction": (0.5, 1.2)}
+#: --domain's draws: the object family's training ranges, as its experiment gives them.
+DOMAIN_EXPERIMENT = ROOT / "experiments" / "gpu_objects_ft.json"
 
 
 def make_env(solver: dict | None = None, objects: tuple[str, ...] = ()):
@@ -76,7 +78,7 @@ def make_env(solver: dict | None = None, objects: tuple[str, ...] = ()):
 
 
 def solver_name(env) -> str:
-    elliptic = env.mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    elliptic = env.mj_model.opt.cone == ELLIPTIC["cone"]
     return f"{env.mj_model.opt.iterations}/{env.mj_model.opt.ls_iterations}" + (
         " elliptic" if elliptic else "")
 
@@ -89,9 +91,10 @@ def batched(env, num_envs: int, domain: bool):
     from brax.envs.wrappers.training import DomainRandomizationVmapWrapper
 
     from mjx_grasp import domain as domain_lib
-    from mjx_grasp.config import DomainConfig
+    from mjx_grasp.config import DomainConfig, override
 
-    draws = domain_lib.randomization_fn(env.mj_model, env.ids, DomainConfig(**DOMAIN))
+    ranges = json.loads(DOMAIN_EXPERIMENT.read_text())["task"]["domain"]
+    draws = domain_lib.randomization_fn(env.mj_model, env.ids, override(DomainConfig(), ranges))
     wrapper = DomainRandomizationVmapWrapper(
         env, lambda sys: draws(sys, jax.random.split(jax.random.PRNGKey(7), num_envs)))
     return wrapper.reset, wrapper.step

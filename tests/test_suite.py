@@ -64,4 +64,3 @@ def test_suite_and_paper_together_are_refused_in_one_line(capsys):
         eval_cli.main(["--suite", "objects", "--paper"])
     assert exit_.value.code == 2
     assert capsys.readouterr().err.count("\n") == 1
-
