@@ -161,29 +161,34 @@ known = {f.name for f in dataclasses.fields(training.PPOConfig)}  # a baseline m
 changes = {k: v for k, v in {**preset["ppo"], **json.loads(sys.argv[2])}.items() if k in known}
 ppo = override(training.PPOConfig(), changes)
 config = training.RunConfig(task=override(default_config(), preset["task"]), ppo=ppo)
-result = training.train(sys.argv[1], config, show_progress=False)
+result = training.train(sys.argv[1], config)  # the bar goes to the log
 s = result.summary
 evals = [r for r in training.read_metrics(sys.argv[1]) if r["kind"] == "eval"]
 print("RESULT " + json.dumps({k: s.get(k) for k in ("compile_s", "wall_s", "train_steps_per_s",
       "mean_train_steps_per_s", "final_step", "compiled", "compile_stages", "devices")} | {
-      "eval_s": evals[-1].get("eval/walltime") / max(1, len(evals)) if evals else None}))
+      "eval_s": evals[-1].get("eval/epoch_eval_time") if evals else None}))  # the last: compiled
 """
 
 
 def run_training(run_dir: Path, cache: Path, changes: dict, timeout: float,
-                 tree: Path = ROOT) -> dict:
-    """A short training run in a fresh process, from the package in `tree`."""
+                 tree: Path = ROOT, log: Path | None = None) -> dict:
+    """A short training run in a fresh process, from the package in `tree`; with `log`, its
+    output is kept there, also when it runs out of time."""
     python_path = os.pathsep.join([str(tree), *os.environ.get("PYTHONPATH", "").split(os.pathsep)])
     env = {**os.environ, "MJX_GRASP_COMPILE_CACHE": str(cache), "PYTHONPATH": python_path,
            "XLA_PYTHON_CLIENT_MEM_FRACTION": "0.6"}
     for name in ("JAX_COMPILATION_CACHE_DIR", "XLA_PYTHON_CLIENT_PREALLOCATE"):
         env.pop(name, None)
-    out = subprocess.run([sys.executable, "-c", TRAIN_RUN, str(run_dir), json.dumps(changes)],
-                         cwd=tree, env=env, capture_output=True, text=True, timeout=timeout)
-    for line in out.stdout.splitlines():
+    log = log or run_dir.with_suffix(".log")
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as out:
+        subprocess.run([sys.executable, "-c", TRAIN_RUN, str(run_dir), json.dumps(changes)],
+                       cwd=tree, env=env, stdout=out, stderr=subprocess.STDOUT, timeout=timeout)
+    lines = log.read_text().splitlines()
+    for line in lines:
         if line.startswith("RESULT "):
             return json.loads(line[len("RESULT "):])
-    raise RuntimeError(f"training run failed: {out.stderr.strip().splitlines()[-1:]}")
+    raise RuntimeError(f"training run failed: {lines[-1:]}")
 
 
 def unroll_seconds(ppo_changes: dict) -> tuple[float, int]:
@@ -222,19 +227,25 @@ def unroll_seconds(ppo_changes: dict) -> tuple[float, int]:
     return time.perf_counter() - t0, chunks * ppo.unroll_length * ppo.num_envs
 
 
-def training_parts(iterations: int, timeout: float, extra: dict, baseline: Path | None = None):
+def training_parts(iterations: int, timeout: float, extra: dict, baseline: Path | None = None,
+                   logs: Path | None = None):
     """(b) and (c), row by row as they are measured (a run cut short keeps the earlier rows)."""
     from mjx_grasp import presets, training
     from mjx_grasp.config import override
 
     ppo = override(training.PPOConfig(), {**presets.PRESETS["gpu"]["ppo"], **extra})
     per_iteration = ppo.env_steps_per_update()
-    changes = {"num_timesteps": iterations * per_iteration, "num_evals": 2,
+    # Two training epochs of `iterations` each: Brax times an epoch with its first call, so the
+    # first includes compiling and only the second (the last, which the summary reports) is speed.
+    changes = {"num_timesteps": 2 * iterations * per_iteration, "num_evals": 3,
                "cpu_replay_episodes": 0, "target_success": None, **extra}
     with tempfile.TemporaryDirectory() as tmp:
         cache = Path(tmp) / "cache"
-        first = run_training(Path(tmp) / "first", cache, changes, timeout)
-        second = run_training(Path(tmp) / "second", cache, changes, timeout)
+        def log(name):
+            return None if logs is None else logs / f"train-{name}.log"
+
+        first = run_training(Path(tmp) / "first", cache, changes, timeout, log=log("first"))
+        second = run_training(Path(tmp) / "second", cache, changes, timeout, log=log("cached"))
         yield {"part": "compile", "preset": "gpu",
                "first_run_compile_s": round(first["compile_s"], 1),
                "cached_compile_s": round(second["compile_s"], 1),
@@ -381,7 +392,9 @@ def markdown(meta: dict, rows: list[dict]) -> str:
             lines.append(f"- PPO training, GPU preset: {r['train_steps_per_s']:,} env steps/s; an "
                          f"iteration ({r['env_steps_per_iteration']:,} env steps) "
                          f"{r['iteration_s']} s, {r['env_share']:.0%} env, "
-                         f"{r['updates_share']:.0%} network updates; an evaluation {r['eval_s']:.1f} s")
+                         f"{r['updates_share']:.0%} network updates" + (
+                             "" if r.get("eval_s") is None else
+                             f"; an evaluation {r['eval_s']:.1f} s"))
         elif r["part"] == "unrolls":
             lines.append(f"- A PPO iteration's unrolls alone (GPU preset, policy network "
                          f"included): {r['unroll_env_steps_per_s']:,} env steps/s")
@@ -407,7 +420,7 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=100, help="policy steps per measurement")
     parser.add_argument("--objects", default="", help="comma-separated: the multi-object scene")
     parser.add_argument("--iterations", type=int, default=6,
-                        help="(train) PPO iterations of each short training run")
+                        help="(train) PPO iterations in each of a short run's two epochs")
     parser.add_argument("--timeout", type=float, default=900, help="(train) seconds per run")
     parser.add_argument("--train-changes", default="{}", metavar="JSON",
                         help="(train) PPO fields changed from the preset, e.g. for a small smoke run")
@@ -453,8 +466,9 @@ def main() -> int:
              "unroll_env_steps_per_s": round(env_steps / env_s)})
     if "train" in args.parts:
         baseline = Path(args.baseline).resolve() if args.baseline else None
+        logs = Path(args.out) if args.out else None  # each run's output, kept beside the table
         for row in training_parts(args.iterations, args.timeout, json.loads(args.train_changes),
-                                  baseline):
+                                  baseline, logs):
             add(row)
     print(markdown(meta, rows))
     return 0

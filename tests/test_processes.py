@@ -11,10 +11,12 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.xdist_group("processes")  # one worker: its runs share one compile cache
+
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["--no-progress", "--task.episode_length", "20", "--num_envs", "4", "--batch_size", "4",
-        "--num_minibatches", "2", "--unroll_length", "5", "--num_evals", "3",
-        "--num_eval_envs", "2", "--log_every_steps", "40", "--cpu_replay_episodes", "0"]
+        "--num_minibatches", "2", "--unroll_length", "5",
+        "--num_eval_envs", "2", "--cpu_replay_episodes", "0"]
 LIMIT_S = 540  # each test's bound: a process that hangs fails the test instead
 
 
@@ -33,7 +35,10 @@ def cache(tmp_path_factory):
 def start(run_dir, cache, steps: int, resume: bool = False):
     port = free_port()
     env = {**os.environ, "MJX_GRASP_COMPILE_CACHE": str(cache)}
-    run = ["--resume", str(run_dir), "--no-progress"] if resume else ["--run-dir", str(run_dir), *TINY]
+    # evaluations every 40 steps, whatever the budget: every run's epoch is the same program
+    evals = ["--num_evals", str(max(1, steps // 40))]
+    run = (["--resume", str(run_dir), "--no-progress"] if resume
+           else ["--run-dir", str(run_dir), *TINY, *evals])
     return [subprocess.Popen(
         [sys.executable, "train.py", *run, "--num_timesteps", str(steps),
          "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(i)],

@@ -15,9 +15,11 @@ import pytest
 from mjx_grasp import compat, training
 from mjx_grasp.config import default_config, override
 
+pytestmark = pytest.mark.xdist_group("training")  # one worker: its tiny run made once
+
 ROOT = Path(__file__).resolve().parent.parent
 TINY_PPO = dict(num_envs=4, batch_size=4, num_minibatches=2, unroll_length=5, num_timesteps=120,
-                num_evals=2, num_eval_envs=2, log_every_steps=40)
+                num_evals=2, num_eval_envs=2)
 
 
 def tiny_config(**task_changes):
@@ -47,9 +49,10 @@ def test_training_runs_and_writes_its_outputs(tiny_run):
     assert result.final_step >= 120
     records = _records(run_dir)
     evals = [r for r in records if r["kind"] == "eval"]
-    trains = [r for r in records if r["kind"] == "train"]
     assert len(evals) == 3 and evals[0]["step"] == 0  # before training, then 2 evaluations
-    assert trains, "training-episode metrics are logged between evaluations"
+    # training episodes are logged only when asked (log_training_episodes: a host callback,
+    # which keeps the epoch out of JAX's persistent cache)
+    assert not [r for r in records if r["kind"] == "train"]
     for r in evals[1:]:
         for loss in ("training/total_loss", "training/policy_loss", "training/v_loss"):
             assert math.isfinite(r[loss])
@@ -255,14 +258,16 @@ def test_fine_tune_from_a_policy_file_starts_from_its_network_and_normaliser(tmp
 def test_brax_s_other_ppo_settings_reach_its_trainer(tmp_path):
     """The adaptive-KL learning rate moves away from the configured one, inside its bounds; the
     value-loss clip is accepted on the way through. Staggered episodes (wrappers.py) reach the
-    training envs: their first episodes end early, the evaluation's last the whole 20 steps."""
+    training envs: their first episodes end early, the evaluation's last the whole 20 steps, as
+    the training episodes' logs (log_training_episodes) between evaluations show."""
     config = tiny_config()
     config = dataclasses.replace(config, ppo=dataclasses.replace(
         config.ppo, learning_rate=1e-3, learning_rate_schedule="adaptive_kl", desired_kl=1e-6,
         learning_rate_min=1e-5, learning_rate_max=1e-2, clipping_epsilon_value=0.2,
-        stagger_episodes=True))
+        stagger_episodes=True, log_training_episodes=True))
     training.train(tmp_path / "kl", config, show_progress=False)
     records = _records(tmp_path / "kl")
+    assert [r for r in records if r["kind"] == "train"], "training episodes between evaluations"
     rates = [r["training/learning_rate"] for r in records if "training/learning_rate" in r]
     # (float32, averaged over the minibatches of a log interval)
     assert rates and all(1e-5 * 0.999 <= rate <= 1e-2 * 1.001 for rate in rates), rates

@@ -81,7 +81,14 @@ class PPOConfig:
     num_resets_per_eval: int = option(0, "re-draw all start states this often per evaluation "
                                          "interval")
     seed: int = option(0, "random seed")
-    log_every_steps: int = option(0, "env steps between training-metric logs (0: about 200 a run)")
+    # Brax logs them by a host callback inside the training epoch, and JAX never writes a
+    # program with host callbacks to its persistent cache: with them the epoch, the largest
+    # program, compiles afresh in every run (without: XLA's part 164 s cold, 13 s cached, H100).
+    log_training_episodes: bool = option(False, "log training episodes' reward and success from "
+                                                "inside each epoch (its program then compiles in "
+                                                "every run)")
+    log_every_steps: int = option(0, "with log_training_episodes: env steps between those logs "
+                                     "(0: about 200 a run)")
     # TF32 matmuls (JAX's default on Ampere/Hopper) are reported to break RL (playground#86).
     matmul_precision: str = option("highest", "jax_default_matmul_precision")
     devices: int | None = option(None, "GPUs of this host to spread the envs over (none: all)")

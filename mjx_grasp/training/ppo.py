@@ -352,7 +352,7 @@ def brax_arguments(ppo: PPOConfig, task_cfg: TaskConfig, start_step: int,
         "learning_rate_schedule": schedule,
         "learning_rate_schedule_min_lr": ppo.learning_rate_min,
         "learning_rate_schedule_max_lr": ppo.learning_rate_max,
-        "log_training_metrics": True,
+        "log_training_metrics": ppo.log_training_episodes,
         "training_metrics_steps": ppo.log_every_steps or max(
             ppo.env_steps_per_update(), (ppo.num_timesteps - start_step) // 200),
     }

@@ -46,8 +46,9 @@ class CompileTimer:
 
 
 class TrainingRate:
-    """Env steps per second of training, measured from the first training log on, so that the
-    time spent compiling (before it) does not count."""
+    """Env steps per second of training, measured from the first log after compiling on (a
+    training episodes' log, or the evaluation that ends the first epoch), so that the time spent
+    compiling does not count and the evaluations do."""
 
     def __init__(self):
         self.first: tuple[int, float] | None = None
@@ -126,9 +127,10 @@ class RunLogger:
         for k, v in values.items():
             self.tb.add_scalar(k, v, step)
         self.tb.flush()
+        if kind == "train" or step > self.step_offset:  # the leg's first evaluation precedes it
+            self.rate.update(step, record["time"])
         if kind == "train":
             self.last_reward = values.get("episode/sum_reward", self.last_reward)
-            self.rate.update(step, record["time"])
         else:
             self.last_reward = values.get("eval/episode_reward", self.last_reward)
             self.last_success = values.get("eval/episode_success_delta", self.last_success)
