@@ -13,19 +13,6 @@ runtime.configure()
 os.environ.setdefault("MJX_GRASP_COMPILE_CACHE", os.path.join(tempfile.gettempdir(), "mjx_grasp_test_jax_cache"))
 
 
-# The modules whose tests train (xdist groups, each on one worker) go first, so that the quick
-# tests fill the other worker around them instead of waiting behind them at the end.
-LONG_MODULES = ("test_processes.py", "test_training.py", "test_faults.py", "test_notebooks.py")
-
-
-def pytest_collection_modifyitems(items):
-    def rank(item):
-        name = item.path.name
-        return LONG_MODULES.index(name) if name in LONG_MODULES else len(LONG_MODULES)
-
-    items.sort(key=rank)  # stable: the order within a module stays
-
-
 @pytest.fixture(scope="session")
 def mjx_env():
     """The default PandaLift and its jitted, vmapped reset/step/reset_data (3 compiled programs)."""

@@ -16,8 +16,6 @@ import pytest
 from mjx_grasp import files, policy_file, training
 from mjx_grasp.config import default_config, override
 
-pytestmark = pytest.mark.xdist_group("faults")  # one worker: its run made once
-
 ROOT = Path(__file__).resolve().parent.parent
 TINY_PPO = dict(num_envs=4, batch_size=4, num_minibatches=2, unroll_length=5, num_timesteps=120,
                 num_evals=2, num_eval_envs=2, cpu_replay_episodes=0)

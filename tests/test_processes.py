@@ -11,8 +11,6 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.xdist_group("processes")  # one worker: its runs share one compile cache
-
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["--no-progress", "--task.episode_length", "20", "--num_envs", "4", "--batch_size", "4",
         "--num_minibatches", "2", "--unroll_length", "5",
