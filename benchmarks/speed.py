@@ -166,7 +166,7 @@ s = result.summary
 evals = [r for r in training.read_metrics(sys.argv[1]) if r["kind"] == "eval"]
 print("RESULT " + json.dumps({k: s.get(k) for k in ("compile_s", "wall_s", "train_steps_per_s",
       "mean_train_steps_per_s", "final_step", "compiled", "compile_stages", "devices")} | {
-      "eval_s": evals[-1].get("eval/epoch_eval_time") if evals else None}))  # the last: compiled
+      "eval_s": evals[-1].get("eval/epoch_eval_time") if evals else None}))  # the first compiles
 """
 
 
@@ -235,17 +235,17 @@ def training_parts(iterations: int, timeout: float, extra: dict, baseline: Path 
 
     ppo = override(training.PPOConfig(), {**presets.PRESETS["gpu"]["ppo"], **extra})
     per_iteration = ppo.env_steps_per_update()
-    # Two training epochs of `iterations` each: Brax times an epoch with its first call, so the
-    # first includes compiling and only the second (the last, which the summary reports) is speed.
-    changes = {"num_timesteps": 2 * iterations * per_iteration, "num_evals": 3,
+    # Two training epochs of `iterations` each (num_evals counts the evaluations after them):
+    # Brax times an epoch with its first call, so the first includes compiling and only the
+    # second (the last, which the summary reports) is speed.
+    changes = {"num_timesteps": 2 * iterations * per_iteration, "num_evals": 2,
                "cpu_replay_episodes": 0, "target_success": None, **extra}
     with tempfile.TemporaryDirectory() as tmp:
-        cache = Path(tmp) / "cache"
-        def log(name):
-            return None if logs is None else logs / f"train-{name}.log"
-
-        first = run_training(Path(tmp) / "first", cache, changes, timeout, log=log("first"))
-        second = run_training(Path(tmp) / "second", cache, changes, timeout, log=log("cached"))
+        cache, logs = Path(tmp) / "cache", logs or Path(tmp)
+        first = run_training(Path(tmp) / "first", cache, changes, timeout,
+                             log=logs / "train-first.log")
+        second = run_training(Path(tmp) / "second", cache, changes, timeout,
+                              log=logs / "train-cached.log")
         yield {"part": "compile", "preset": "gpu",
                "first_run_compile_s": round(first["compile_s"], 1),
                "cached_compile_s": round(second["compile_s"], 1),
