@@ -60,6 +60,12 @@ class RewardConfig:
     # angle of its z axis from the vertical; every object here starts upright), to favour grasps
     # that hold the object as it was: off (0) by default, as written.
     tilt: float = 0.0
+    # Not in the paper: near * (1 - tanh(near_scale * d)) in both phases, a second reach term that
+    # is steep within a few cm of the object where r_dist (scale 1 or 2.5) is nearly flat: from
+    # scratch on the GPU, runs hovered 8-20 cm from the cube for tens of millions of steps, where
+    # r_dist pays little more for the last few cm than for hovering. Off (0), as written.
+    near: float = 0.0
+    near_scale: float = 10.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,7 +145,7 @@ def check_ranges(task: TaskConfig) -> None:
     positive = {"task.sim_dt": task.sim_dt, "task.ctrl_dt": task.ctrl_dt,
                 "task.velocity_fraction": task.velocity_fraction,
                 "task.reward.dist_scale": r.dist_scale, "task.reward.vel_divisor": r.vel_divisor,
-                "task.reward.lift_height": r.lift_height}
+                "task.reward.lift_height": r.lift_height, "task.reward.near_scale": r.near_scale}
     for name, value in positive.items():
         if not value > 0:
             raise ValueError(f"{name} must be positive, got {value}")

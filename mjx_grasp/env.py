@@ -59,9 +59,18 @@ class PandaLift(Env):
     def dt(self) -> float:
         return self.config.ctrl_dt
 
+    def settled(self, data: mjx.Data) -> mjx.Data:
+        """`data` with what an observation reads computed from qpos and qvel: kinematics, centres
+        of mass, position and velocity sensors. Not collisions, constraints or the solver: a full
+        mjx.forward here compiled 4x longer (once per program that resets), and mjx.step recomputes
+        all of it from qpos, qvel and ctrl (the step after is bit-identical; tests/test_env.py)."""
+        m = self.mjx_model
+        data = mjx.sensor_pos(m, mjx.com_pos(m, mjx.kinematics(m, data)))
+        return mjx.sensor_vel(m, mjx.com_vel(m, data))
+
     def reset_data(self, qpos: jax.Array, choice: jax.Array | int = 0) -> mjx.Data:
         """MJX data at rest in configuration `qpos` with object `choice` in play, episode memory
-        initialised, kinematics done."""
+        initialised, `settled`."""
         data = mjx.make_data(self.mjx_model)
         start_z = qpos[self.ids.object_qpos_adr + 7 * choice + 2]
         data = data.replace(
@@ -69,7 +78,7 @@ class PandaLift(Env):
             ctrl=jp.asarray(self.ids.home_ctrl, dtype=jp.float32),
             userdata=self.rules.initial_userdata(start_z, choice, jp),
         )
-        return mjx.forward(self.mjx_model, data)
+        return self.settled(data)
 
     def reset(self, rng: jax.Array) -> State:
         k_joint, k_obj, k_yaw, k_choice = jax.random.split(rng, 4)
@@ -87,11 +96,11 @@ class PandaLift(Env):
 
     def data_at(self, qpos: jax.Array, qvel: jax.Array, userdata: jax.Array) -> mjx.Data:
         """MJX data at a given simulator state and episode memory (e.g. from the CPU twin),
-        kinematics done."""
+        `settled`."""
         data = mjx.make_data(self.mjx_model).replace(
             qpos=qpos, qvel=qvel, ctrl=jp.asarray(self.ids.home_ctrl, dtype=jp.float32),
             userdata=userdata)
-        return mjx.forward(self.mjx_model, data)
+        return self.settled(data)
 
     def state_of(self, data: mjx.Data) -> State:
         """The env state of an episode starting at `data`."""

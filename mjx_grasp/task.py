@@ -37,7 +37,7 @@ OBSERVATION_SIZE = sum(n for _, n in OBSERVATION_LAYOUT)
 ACTION_SIZE = 8  # 7 joint velocities, 1 gripper (negative opens)
 #: The policy action that means "stand still, gripper open": the start of the first interpolation.
 REST_ACTION = np.array([0.0] * 7 + [-1.0])
-REWARD_TERMS = ("dist", "vel", "grip", "grasp", "lift", "tilt", "success")
+REWARD_TERMS = ("dist", "near", "vel", "grip", "grasp", "lift", "tilt", "success")
 
 
 def observation_slices() -> dict[str, slice]:
@@ -232,6 +232,7 @@ class TaskRules:
         closing = (1.0 + a_g) / 2.0 if r.lift_grip_linear else xp.maximum(a_g, 0.0)
         terms = {
             "dist": xp.where(lifting, r.lift_dist, r.reach_dist) * r_dist,
+            "near": r.near * (1.0 - xp.tanh(r.near_scale * d)),
             "vel": xp.where(lifting, r.lift_vel, r.reach_vel) * r_vel,
             "grip": xp.where(lifting, r.lift_grip * closing, r.reach_grip * xp.maximum(-a_g, 0.0)),
             "grasp": xp.where(lifting & grasped, r.grasp, 0.0),

@@ -41,6 +41,28 @@ def test_default_reset_is_the_papers_fixed_start(mjx_env):
     np.testing.assert_allclose(state.obs[0, s["prev_grip_action"]], [-1.0])
 
 
+def test_a_step_from_a_settled_start_equals_one_from_a_full_forward(mjx_env):
+    # Starts compute kinematics and sensors only (PandaLift.settled), not mjx.forward's contacts,
+    # constraints and solver; the step after must not see the difference.
+    from mujoco import mjx
+
+    env = mjx_env["env"]
+    rng = np.random.default_rng(3)
+    qpos = np.broadcast_to(env.ids.home_qpos, (N_ENVS, env.mj_model.nq)).copy()
+    qpos[:, :7] += rng.uniform(-0.3, 0.3, (N_ENVS, 7))
+    settled = mjx_env["reset_data"](jp.asarray(qpos, dtype=jp.float32))
+    full = jax.jit(jax.vmap(lambda d: mjx.forward(env.mjx_model, d)))(settled)
+    np.testing.assert_array_equal(
+        jax.vmap(lambda d: env.rules.observation(d, jp))(full), jax.vmap(
+            lambda d: env.rules.observation(d, jp))(settled))
+    actions = jp.full((N_ENVS, 8), 0.3)
+    after = [mjx_env["step"](jax.vmap(env.state_of)(d), actions) for d in (settled, full)]
+    for a, b in zip(jax.tree.leaves(after[0]), jax.tree.leaves(after[1])):
+        np.testing.assert_array_equal(a, b)
+    # the start had contacts to skip (fingers on nothing, the cube on the table)
+    assert float(jp.abs(full.qacc - settled.qacc).max()) > 0
+
+
 def test_zero_velocity_holds_the_pose_in_mjx(mjx_env):
     state = mjx_env["reset"](jax.random.split(jax.random.PRNGKey(0), N_ENVS))
     rest = jp.broadcast_to(jp.asarray(REST_ACTION, dtype=jp.float32), (N_ENVS, 8))

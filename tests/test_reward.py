@@ -225,3 +225,17 @@ def test_reward_constants_come_from_the_config():
     data = _state(twin, [0.3, 0, 0])
     r, _, _ = _reward(twin, data, 0.0)
     assert r == pytest.approx(0.6 * (1 - TANH(3.0)), abs=1e-6)
+
+
+def test_near_term_is_off_as_written_and_pays_steeply_within_centimetres_in_both_phases():
+    """reward.near (not in the paper, 0 by default): near * (1 - tanh(near_scale * d))."""
+    twin = replay.CpuTwin(overrides={"reward.near": 2.0, "reward.near_scale": 10.0})
+    _, terms, flags = _reward(twin, _state(twin, [0.1, 0, 0]), 0.0)
+    assert not flags["lifting"]
+    assert terms["near"] == pytest.approx(2.0 * (1 - TANH(1.0)), abs=1e-6)  # 0.4768117
+    _, terms, flags = _reward(twin, _state(twin, [0.02, 0, 0]), 0.0)
+    assert flags["lifting"]
+    assert terms["near"] == pytest.approx(2.0 * (1 - TANH(0.2)), abs=1e-6)  # 1.6052494
+    as_written = replay.CpuTwin()
+    r, terms, _ = _reward(as_written, _state(as_written, [0.3, 0, 0]), 0.5)
+    assert terms["near"] == 0.0 and r == pytest.approx(0.4252124, abs=1e-6)
