@@ -63,7 +63,8 @@ class RewardConfig:
     # Not in the paper: near * (1 - tanh(near_scale * d)) in both phases, a second reach term that
     # is steep within a few cm of the object where r_dist (scale 1 or 2.5) is nearly flat: from
     # scratch on the GPU, runs hovered 8-20 cm from the cube for tens of millions of steps, where
-    # r_dist pays little more for the last few cm than for hovering. Off (0), as written.
+    # r_dist pays little more for the last few cm than for hovering. With near 1 on the GPU (two
+    # seeds) both came within 8 cm sooner, neither lifted sooner (docs/experiments.md). Off (0).
     near: float = 0.0
     near_scale: float = 10.0
 
