@@ -27,3 +27,14 @@ def mjx_env():
         "step": jax.jit(jax.vmap(env.step)),
         "reset_data": jax.jit(jax.vmap(env.reset_data)),
     }
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests that share a module-scoped fixture (a finished tiny run, a compile cache) go to one
+    xdist worker (`--dist loadgroup`), so that the fixture is made once rather than on each
+    worker, and later runs find the first one's programs in its compile cache."""
+    for item in items:
+        shared = sorted(name for name, defs in item._fixtureinfo.name2fixturedefs.items()
+                        if defs and defs[-1].scope == "module")
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}.{shared[0]}"))
