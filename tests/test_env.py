@@ -56,7 +56,8 @@ def test_a_step_from_a_settled_start_equals_one_from_a_full_forward(mjx_env):
         jax.vmap(lambda d: env.rules.observation(d, jp))(full), jax.vmap(
             lambda d: env.rules.observation(d, jp))(settled))
     actions = jp.full((N_ENVS, 8), 0.3)
-    after = [mjx_env["step"](jax.vmap(env.state_of)(d), actions) for d in (settled, full)]
+    start = jax.jit(jax.vmap(env.state_of))
+    after = [mjx_env["step"](start(d), actions) for d in (settled, full)]
     for a, b in zip(jax.tree.leaves(after[0]), jax.tree.leaves(after[1])):
         np.testing.assert_array_equal(a, b)
     # the start had contacts to skip (fingers on nothing, the cube on the table)
