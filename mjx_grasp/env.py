@@ -63,7 +63,8 @@ class PandaLift(Env):
         """`data` with what an observation reads computed from qpos and qvel: kinematics, centres
         of mass, position and velocity sensors. Not collisions, constraints or the solver: a full
         mjx.forward here compiled 4x longer (once per program that resets), and mjx.step recomputes
-        all of it from qpos, qvel and ctrl (the step after is bit-identical; tests/test_env.py)."""
+        all of it from qpos, qvel and ctrl (the step after is bit-identical; tests/test_env.py).
+        Contacts and the contact sensors (finger touches) read 0 until that first step."""
         m = self.mjx_model
         data = mjx.sensor_pos(m, mjx.com_pos(m, mjx.kinematics(m, data)))
         return mjx.sensor_vel(m, mjx.com_vel(m, data))
