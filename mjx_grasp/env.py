@@ -72,14 +72,9 @@ class PandaLift(Env):
     def reset_data(self, qpos: jax.Array, choice: jax.Array | int = 0) -> mjx.Data:
         """MJX data at rest in configuration `qpos` with object `choice` in play, episode memory
         initialised, `settled`."""
-        data = mjx.make_data(self.mjx_model)
         start_z = qpos[self.ids.object_qpos_adr + 7 * choice + 2]
-        data = data.replace(
-            qpos=qpos,
-            ctrl=jp.asarray(self.ids.home_ctrl, dtype=jp.float32),
-            userdata=self.rules.initial_userdata(start_z, choice, jp),
-        )
-        return self.settled(data)
+        return self.data_at(qpos, jp.zeros(self.mjx_model.nv, dtype=jp.float32),
+                            self.rules.initial_userdata(start_z, choice, jp))
 
     def reset(self, rng: jax.Array) -> State:
         k_joint, k_obj, k_yaw, k_choice = jax.random.split(rng, 4)

@@ -32,7 +32,7 @@ def mjx_env():
 def pytest_collection_modifyitems(config, items):
     """Tests that share a module-scoped fixture (a finished tiny run, a compile cache) go to one
     xdist worker (`--dist loadgroup`), so that the fixture is made once rather than on each
-    worker, and later runs find the first one's programs in its compile cache."""
+    worker (and a module's shared compile cache is filled before its later runs read it)."""
     for item in items:
         shared = sorted(name for name, defs in item._fixtureinfo.name2fixturedefs.items()
                         if defs and defs[-1].scope == "module")
