@@ -12,6 +12,7 @@ take the same steps between epochs.
 from __future__ import annotations
 
 import contextlib
+import types
 
 import jax
 import numpy as np
@@ -61,16 +62,25 @@ def _once_compiled_evaluator():
             self._steps_per_unroll = episode_length * num_eval_envs
             eval_env = envs.training.EvalWrapper(eval_env)
 
-            @jax.jit
-            def evaluate(policy_params, key):
+            def episodes(policy_params, key):
                 first = eval_env.reset(jax.random.split(key, num_eval_envs))
                 final, _ = acting.generate_unroll(eval_env, first, eval_policy_fn(policy_params),
                                                   key, unroll_length=episode_length // action_repeat)
-                return final
+                return final.info["eval_metrics"]  # all that run_evaluation reads
+
+            # Under a one-device pmap over the epoch's axis name "i", the trace context is that
+            # of Brax's one-device training pmap, so the env's traces made there are reused here
+            # (env.py) instead of traced again (seconds).
+            on_one_device = jax.pmap(episodes, axis_name="i", devices=jax.local_devices()[:1])
+
+            @jax.jit
+            def evaluate(policy_params, key):
+                blocks = jax.tree.map(lambda x: x[None], (policy_params, key))
+                return jax.tree.map(lambda x: x[0], on_one_device(*blocks))
 
             self._eval_state_to_donate = None
-            self._generate_eval_unroll = lambda _unused_state, policy_params, key: evaluate(
-                policy_params, key)
+            self._generate_eval_unroll = lambda _unused_state, policy_params, key: (
+                types.SimpleNamespace(info={"eval_metrics": evaluate(policy_params, key)}))
 
     return OnceCompiledEvaluator
 

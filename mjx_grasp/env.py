@@ -7,7 +7,7 @@ CPU twin (replay.py).
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import jax
 import jax.numpy as jp
@@ -16,6 +16,49 @@ from mujoco import mjx
 
 from mjx_grasp import scene, task, xla
 from mjx_grasp.config import TaskConfig
+
+
+def _shared_programs(config: TaskConfig, rules: task.TaskRules) -> tuple[Callable, Callable]:
+    """Jitted `settled(model, data)` and `advance(model, data, action)`, one pair per task config.
+
+    A run builds several PandaLifts of one config (training and evaluation envs) and steps or
+    starts them inside several programs (the training epoch, the evaluator, the starts). Called
+    as inner jits, JAX traces each once per trace context (a plain jit; a pmap over axis "i"),
+    whatever the env or batch size: another batch size re-batches the trace, far cheaper than
+    tracing MJX again (seconds). The model is an argument, not a closure: Brax's domain
+    randomisation calls them under a vmap over its fields.
+    """
+    if config not in _PROGRAMS:
+        _PROGRAMS[config] = (jax.jit(_settled), jax.jit(lambda m, d, a: _advance(rules, m, d, a)))
+    return _PROGRAMS[config]
+
+
+_PROGRAMS: dict[TaskConfig, tuple[Callable, Callable]] = {}
+
+
+def _settled(m: mjx.Model, data: mjx.Data) -> mjx.Data:
+    data = mjx.sensor_pos(m, mjx.com_pos(m, mjx.kinematics(m, data)))
+    return mjx.sensor_vel(m, mjx.com_vel(m, data))
+
+
+def _advance(rules: task.TaskRules, m: mjx.Model, data: mjx.Data, action: jax.Array):
+    """One policy step of the task: (data, obs, reward, done, reward terms, flags, success,
+    success at the previous step)."""
+    action = jp.clip(action, -1.0, 1.0)
+    prev_action = data.userdata[scene.USERDATA_PREV_ACTION]
+
+    def substep(d, k):
+        ctrl = rules.ctrl(d, action, prev_action, k, jp)
+        return mjx.step(m, d.replace(ctrl=ctrl)), None
+
+    data, _ = jax.lax.scan(substep, data, jp.arange(1, rules.n_substeps + 1, dtype=jp.float32))
+    terms, flags = rules.reward_terms(data, action, jp)
+    reward = rules.reward(terms, jp)
+    success = rules.success(data, jp)
+    prev_success = data.userdata[scene.USERDATA_PREV_SUCCESS]
+    done = rules.terminated(data, jp)
+    data = data.replace(userdata=rules.next_userdata(data.userdata, action, success, jp))
+    return data, rules.observation(data, jp), reward, done, terms, flags, success, prev_success
 
 
 class PandaLift(Env):
@@ -33,6 +76,7 @@ class PandaLift(Env):
         # On this process's own device: with several processes (jax.distributed) the default,
         # jax.devices()[0], belongs to the first one, and another's programs cannot read it.
         self.mjx_model = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
+        self._settled, self._advance = _shared_programs(self.config, self.rules)
 
     @property
     def sys(self) -> mjx.Model:
@@ -65,9 +109,7 @@ class PandaLift(Env):
         mjx.forward here compiled 4x longer (once per program that resets), and mjx.step recomputes
         all of it from qpos, qvel and ctrl (the step after is bit-identical; tests/test_env.py).
         Contacts and the contact sensors (finger touches) read 0 until that first step."""
-        m = self.mjx_model
-        data = mjx.sensor_pos(m, mjx.com_pos(m, mjx.kinematics(m, data)))
-        return mjx.sensor_vel(m, mjx.com_vel(m, data))
+        return self._settled(self.mjx_model, data)
 
     def reset_data(self, qpos: jax.Array, choice: jax.Array | int = 0) -> mjx.Data:
         """MJX data at rest in configuration `qpos` with object `choice` in play, episode memory
@@ -112,29 +154,9 @@ class PandaLift(Env):
             info={},
         )
 
-    def physics_step(self, data: mjx.Data, action: jax.Array) -> mjx.Data:
-        """n_substeps physics steps under the interpolated velocity targets and the Kv law."""
-        prev_action = data.userdata[scene.USERDATA_PREV_ACTION]
-
-        def substep(d, k):
-            ctrl = self.rules.ctrl(d, action, prev_action, k, jp)
-            return mjx.step(self.mjx_model, d.replace(ctrl=ctrl)), None
-
-        data, _ = jax.lax.scan(
-            substep, data, jp.arange(1, self.rules.n_substeps + 1, dtype=jp.float32)
-        )
-        return data
-
     def step(self, state: State, action: jax.Array) -> State:
-        action = jp.clip(action, -1.0, 1.0)
-        data = self.physics_step(state.pipeline_state, action)
-        terms, flags = self.rules.reward_terms(data, action, jp)
-        reward = self.rules.reward(terms, jp)
-        success = self.rules.success(data, jp)
-        prev_success = data.userdata[scene.USERDATA_PREV_SUCCESS]
-        done = self.rules.terminated(data, jp)
-        data = data.replace(userdata=self.rules.next_userdata(data.userdata, action, success, jp))
-        obs = self.rules.observation(data, jp)
+        data, obs, reward, done, terms, flags, success, prev_success = self._advance(
+            self.mjx_model, state.pipeline_state, action)
 
         def finite(x):
             return jp.where(jp.isfinite(x), x, 0.0).astype(jp.float32)

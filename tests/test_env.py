@@ -142,3 +142,34 @@ def test_start_noise_stays_within_its_bounds():
         np.testing.assert_allclose(np.linalg.norm(q[ids.object_qpos_adr + 3 : ids.object_qpos_adr + 7]), 1, atol=1e-6)
         moved.append(np.abs(xy - [0.5, 0.0]).max())
     assert max(moved) > 0.05  # the noise is really drawn
+
+
+def test_the_step_is_traced_once_per_config_and_context_whatever_env_or_batch(monkeypatch):
+    # Tracing MJX's step takes seconds. Envs of one config share a jitted step, so the training
+    # epoch and the evaluator (two envs, two batch sizes) trace it once; the evaluator runs under
+    # a one-device pmap over the epoch's axis name (compat.py) to share the epoch's context too.
+    from mjx_grasp import env as env_module
+
+    traced = []
+    advance = env_module._advance
+    monkeypatch.setattr(env_module, "_advance", lambda *a: (traced.append(1), advance(*a))[1])
+    monkeypatch.setattr(env_module, "_PROGRAMS", {})
+    first, second = mjx_grasp.PandaLift(), mjx_grasp.PandaLift()
+
+    def abstract(env, *batch):  # state and action shapes of `batch` envs, nothing computed
+        reset = env.reset
+        for _ in batch:
+            reset = jax.vmap(reset)
+        return (jax.eval_shape(reset, jax.ShapeDtypeStruct((*batch, 2), jp.uint32)),
+                jax.ShapeDtypeStruct((*batch, 8), jp.float32))
+
+    jax.jit(jax.vmap(first.step)).trace(*abstract(first, 3))
+    jax.jit(jax.vmap(second.step)).trace(*abstract(second, 5))
+    assert len(traced) == 1
+    one = jax.local_devices()[:1]
+    epoch = jax.pmap(jax.vmap(first.step), axis_name="i", devices=one)  # as Brax's epoch
+    epoch.lower(*abstract(first, 1, 3))
+    assert len(traced) == 2  # a new context
+    evaluator = jax.pmap(jax.vmap(second.step), axis_name="i", devices=one)
+    jax.jit(lambda state, action: evaluator(state, action)).trace(*abstract(second, 1, 4))
+    assert len(traced) == 2
