@@ -55,7 +55,7 @@ def test_a_step_from_a_settled_start_equals_one_from_a_full_forward(mjx_env):
     np.testing.assert_array_equal(
         jax.vmap(lambda d: env.rules.observation(d, jp))(full), jax.vmap(
             lambda d: env.rules.observation(d, jp))(settled))
-    actions = jp.full((N_ENVS, 8), 0.3)
+    actions = jp.full((N_ENVS, 8), 0.3, dtype=jp.float32)  # weak-typed, it would compile a step
     start = jax.jit(jax.vmap(env.state_of))
     after = [mjx_env["step"](start(d), actions) for d in (settled, full)]
     for a, b in zip(jax.tree.leaves(after[0]), jax.tree.leaves(after[1])):
@@ -144,7 +144,7 @@ def test_start_noise_stays_within_its_bounds():
     assert max(moved) > 0.05  # the noise is really drawn
 
 
-def test_the_step_is_traced_once_per_config_and_context_whatever_env_or_batch(monkeypatch):
+def test_envs_of_one_config_trace_their_step_once_per_context(monkeypatch):
     # Tracing MJX's step takes seconds. Envs of one config share a jitted step, so the training
     # epoch and the evaluator (two envs, two batch sizes) trace it once; the evaluator runs under
     # a one-device pmap over the epoch's axis name (compat.py) to share the epoch's context too.
