@@ -18,6 +18,9 @@ from mjx_grasp import scene, task, xla
 from mjx_grasp.config import TaskConfig
 
 
+_PROGRAMS: dict[TaskConfig, tuple[Callable, Callable]] = {}  # _shared_programs' pairs
+
+
 def _shared_programs(config: TaskConfig, rules: task.TaskRules) -> tuple[Callable, Callable]:
     """Jitted `settled(model, data)` and `advance(model, data, action)`, one pair per task config.
 
@@ -33,17 +36,13 @@ def _shared_programs(config: TaskConfig, rules: task.TaskRules) -> tuple[Callabl
     return _PROGRAMS[config]
 
 
-_PROGRAMS: dict[TaskConfig, tuple[Callable, Callable]] = {}
-
-
 def _settled(m: mjx.Model, data: mjx.Data) -> mjx.Data:
     data = mjx.sensor_pos(m, mjx.com_pos(m, mjx.kinematics(m, data)))
     return mjx.sensor_vel(m, mjx.com_vel(m, data))
 
 
 def _advance(rules: task.TaskRules, m: mjx.Model, data: mjx.Data, action: jax.Array):
-    """One policy step of the task: (data, obs, reward, done, reward terms, flags, success,
-    success at the previous step)."""
+    """One policy step of the task: (data, obs, reward, done, the step's metrics)."""
     action = jp.clip(action, -1.0, 1.0)
     prev_action = data.userdata[scene.USERDATA_PREV_ACTION]
 
@@ -54,11 +53,24 @@ def _advance(rules: task.TaskRules, m: mjx.Model, data: mjx.Data, action: jax.Ar
     data, _ = jax.lax.scan(substep, data, jp.arange(1, rules.n_substeps + 1, dtype=jp.float32))
     terms, flags = rules.reward_terms(data, action, jp)
     reward = rules.reward(terms, jp)
-    success = rules.success(data, jp)
+    success = rules.success(data, jp).astype(jp.float32)
     prev_success = data.userdata[scene.USERDATA_PREV_SUCCESS]
-    done = rules.terminated(data, jp)
+    done = rules.terminated(data, jp).astype(jp.float32)
     data = data.replace(userdata=rules.next_userdata(data.userdata, action, success, jp))
-    return data, rules.observation(data, jp), reward, done, terms, flags, success, prev_success
+
+    def finite(x):
+        return jp.where(jp.isfinite(x), x, 0.0).astype(jp.float32)
+
+    metrics = {f"reward/{k}": finite(v) for k, v in terms.items()}
+    metrics.update(
+        success=success,
+        # Summed over an episode this telescopes to the success flag at its last step, which is
+        # what an evaluation's "episode ended in success" needs (Brax sums metrics per episode).
+        success_delta=success - prev_success,
+        lifting=flags["lifting"].astype(jp.float32),
+        grasped=flags["grasped"].astype(jp.float32),
+    )
+    return data, rules.observation(data, jp), reward, done, metrics
 
 
 class PandaLift(Env):
@@ -155,24 +167,9 @@ class PandaLift(Env):
         )
 
     def step(self, state: State, action: jax.Array) -> State:
-        data, obs, reward, done, terms, flags, success, prev_success = self._advance(
+        data, obs, reward, done, step_metrics = self._advance(
             self.mjx_model, state.pipeline_state, action)
-
-        def finite(x):
-            return jp.where(jp.isfinite(x), x, 0.0).astype(jp.float32)
-
         # Keep keys that wrappers added (Brax's evaluator adds "reward" at reset).
-        metrics = dict(state.metrics)
-        metrics.update({f"reward/{k}": finite(v) for k, v in terms.items()})
-        metrics.update(
-            success=success.astype(jp.float32),
-            # Summed over an episode this telescopes to the success flag at its last step, which is
-            # what an evaluation's "episode ended in success" needs (Brax sums metrics per episode).
-            success_delta=success.astype(jp.float32) - prev_success,
-            lifting=flags["lifting"].astype(jp.float32),
-            grasped=flags["grasped"].astype(jp.float32),
-        )
-        return state.replace(
-            pipeline_state=data, obs=obs, reward=reward, done=done.astype(jp.float32),
-            metrics=metrics,
-        )
+        metrics = {**state.metrics, **step_metrics}
+        return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done,
+                             metrics=metrics)
