@@ -8,6 +8,8 @@ budget, or after --seconds (SIGTERM: it finishes the epoch in flight, its checkp
 summary written; it is killed --grace seconds later, 120 by default: an epoch of the object family
 with its evaluation took over 60 s on an H100). With --pack DIR, each run's small files
 (config, summaries, metrics, plots, policy file, log; no checkpoints) go to DIR/NAME-sN.tgz.
+A run directory that already holds a run is resumed with its own config and seed (flags after
+-- must then be ones a resume takes, such as --num_timesteps); --runs-dir starts afresh elsewhere.
 """
 
 from __future__ import annotations
@@ -32,6 +34,16 @@ def pack(run_dir: Path, archive: Path) -> None:
         for pattern in SMALL:
             for path in sorted(run_dir.glob(pattern)):
                 tar.add(path, arcname=f"{run_dir.name}/{path.name}")
+
+
+def train_command(name: str, seed: int, run_dir: Path, extra: list[str]) -> list[str]:
+    """train.py's command line for one run: a new run from the named config and seed, or, where
+    run_dir already holds a run, its resume (which takes the run's own config and seed)."""
+    cmd = [sys.executable, str(ROOT / "train.py"), "--no-progress", *extra]
+    if (run_dir / "config.json").exists():
+        return cmd + ["--resume", str(run_dir)]
+    return cmd + ["--config", str(HERE / f"{name}.json"), "--seed", str(seed),
+                  "--run-dir", str(run_dir)]
 
 
 def main() -> int:
@@ -61,10 +73,7 @@ def main() -> int:
         run_dir = Path(args.runs_dir) / f"{name}-s{seed}"
         run_dir.parent.mkdir(parents=True, exist_ok=True)
         log = open(f"{run_dir}.log", "a")
-        cmd = [sys.executable, str(ROOT / "train.py"), "--config", str(HERE / f"{name}.json"),
-               "--seed", str(seed), "--no-progress", *extra]
-        cmd += ["--resume", str(run_dir)] if (run_dir / "config.json").exists() else [
-            "--run-dir", str(run_dir)]
+        cmd = train_command(name, seed, run_dir, extra)
         procs.append((run_dir, log, subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log,
                                                      stderr=subprocess.STDOUT)))
         print(f"launch.py: {' '.join(cmd[1:])}", flush=True)

@@ -21,6 +21,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         "ppo": {
             "num_envs": 4096, "batch_size": 512, "num_minibatches": 64, "unroll_length": 10,
             "num_updates_per_batch": 8,
+            # the paper: one hidden layer of 128; with it seeds 0 and 4 never lifted by 55-58M steps
+            "value_hidden_layer_sizes": (256, 256, 256),
             "discounting": 0.99,  # 0.4 s ahead at 250 Hz; the grasp and lift take about 2 s
             "stagger_episodes": True,  # fixed-length episodes out of phase, not in lockstep
             "scripted_start_fraction": 0.2,

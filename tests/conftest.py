@@ -8,6 +8,10 @@ import pytest
 
 from mjx_grasp import runtime
 
+# The suite compiles far more than it runs (tiny configs): LLVM at -O0 cuts XLA's part of a tiny
+# training run's compile by about a third (docs/experiments.md). Subprocesses inherit it.
+os.environ["XLA_FLAGS"] = " ".join(
+    [os.environ.get("XLA_FLAGS", ""), "--xla_backend_optimization_level=0"]).strip()
 # As the entry points do, before mujoco or any JAX backend starts (mjx_grasp/runtime.py).
 runtime.configure()
 os.environ.setdefault("MJX_GRASP_COMPILE_CACHE", os.path.join(tempfile.gettempdir(), "mjx_grasp_test_jax_cache"))
