@@ -52,9 +52,11 @@ def test_a_step_from_a_settled_start_equals_one_from_a_full_forward(mjx_env):
     qpos[:, :7] += rng.uniform(-0.3, 0.3, (N_ENVS, 7))
     settled = mjx_env["reset_data"](jp.asarray(qpos, dtype=jp.float32))
     full = jax.jit(jax.vmap(lambda d: mjx.forward(env.mjx_model, d)))(settled)
-    np.testing.assert_array_equal(
+    # two programs computing the same kinematics: XLA may round them an ulp apart (1.2e-7 here
+    # with LLVM at -O0, bit-identical at -O2); what the step does after must not differ at all
+    np.testing.assert_allclose(
         jax.vmap(lambda d: env.rules.observation(d, jp))(full), jax.vmap(
-            lambda d: env.rules.observation(d, jp))(settled))
+            lambda d: env.rules.observation(d, jp))(settled), rtol=0, atol=1e-6)
     actions = jp.full((N_ENVS, 8), 0.3, dtype=jp.float32)  # weak-typed, it would compile a step
     start = jax.jit(jax.vmap(env.state_of))
     after = [mjx_env["step"](start(d), actions) for d in (settled, full)]

@@ -70,6 +70,8 @@ class PPOConfig:
     obs_clip: float | None = option(10.0, "clip normalised observations to +- this (none: no clip)")
     policy_hidden_layer_sizes: tuple[int, ...] = option((64, 64), "policy MLP hidden sizes "
                                                                   "(46 -> 64 -> 64 -> 16)")
+    # The paper's one layer of 128. From scratch on a GPU, the gpu preset's 3 x 256 lifted in 4
+    # seeds of 5 where this lifted in 3 (docs/experiments.md, 2026-12-25).
     value_hidden_layer_sizes: tuple[int, ...] = option((128,), "value MLP hidden sizes")
     deterministic_eval: bool = option(True, "evaluate by eval_action_rule, not by sampling")
     # tanh of the Gaussian mean is not the action the policy gives on average: with a wide
