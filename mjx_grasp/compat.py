@@ -62,20 +62,20 @@ def _once_compiled_evaluator():
             self._steps_per_unroll = episode_length * num_eval_envs
             eval_env = envs.training.EvalWrapper(eval_env)
 
-            def episodes(policy_params, key):
-                first = eval_env.reset(jax.random.split(key, num_eval_envs))
+            def unroll(policy_params, key, first):
                 final, _ = acting.generate_unroll(eval_env, first, eval_policy_fn(policy_params),
                                                   key, unroll_length=episode_length // action_repeat)
                 return final.info["eval_metrics"]  # all that run_evaluation reads
 
-            # Under a one-device pmap over the epoch's axis name "i", the trace context is that
-            # of Brax's one-device training pmap, so the env's traces made there are reused here
-            # (env.py) instead of traced again (seconds).
-            on_one_device = jax.pmap(episodes, axis_name="i", devices=jax.local_devices()[:1])
+            # Under a one-device pmap over the epoch's axis name "i", with the envs' first state
+            # an input as the epoch's states are, the env's step has the types it has in Brax's
+            # one-device training pmap, and its trace made there is reused (env.py).
+            on_one_device = jax.pmap(unroll, axis_name="i", devices=jax.local_devices()[:1])
 
             @jax.jit
             def evaluate(policy_params, key):
-                blocks = jax.tree.map(lambda x: x[None], (policy_params, key))
+                first = eval_env.reset(jax.random.split(key, num_eval_envs))
+                blocks = jax.tree.map(lambda x: x[None], (policy_params, key, first))
                 return jax.tree.map(lambda x: x[0], on_one_device(*blocks))
 
             self._eval_state_to_donate = None

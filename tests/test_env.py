@@ -172,6 +172,17 @@ def test_envs_of_one_config_trace_their_step_once_per_context(monkeypatch):
     epoch = jax.pmap(jax.vmap(first.step), axis_name="i", devices=one)  # as Brax's epoch
     epoch.lower(*abstract(first, 1, 3))
     assert len(traced) == 2  # a new context
-    evaluator = jax.pmap(jax.vmap(second.step), axis_name="i", devices=one)
-    jax.jit(lambda state, action: evaluator(state, action)).trace(*abstract(second, 1, 4))
+    # the trainer's evaluator (compat.py), traced as run_evaluation calls it, nothing compiled
+    from brax.envs.wrappers import training as brax_training
+
+    from mjx_grasp import compat
+
+    def policy(obs, key):  # actions computed from the observation, as a network's are
+        return jp.tanh(obs[..., :8]), {}
+
+    evaluator = compat._once_compiled_evaluator()(
+        brax_training.wrap(second, episode_length=4), lambda params: policy, num_eval_envs=2,
+        episode_length=4, action_repeat=1, key=jax.random.PRNGKey(0))
+    jax.eval_shape(lambda key: evaluator._generate_eval_unroll(None, {}, key).info,
+                   jax.random.PRNGKey(1))
     assert len(traced) == 2
