@@ -27,9 +27,9 @@ def _shared_programs(config: TaskConfig, rules: task.TaskRules) -> tuple[Callabl
     A run builds several PandaLifts of one config (training and evaluation envs) and steps or
     starts them inside several programs (the training epoch, the evaluator, the starts). Called
     as inner jits, JAX traces each once per trace context (a plain jit; a pmap over axis "i"),
-    whatever the env or batch size: another batch size re-batches the trace, far cheaper than
-    tracing MJX again (seconds). The model is an argument, not a closure: Brax's domain
-    randomisation calls them under a vmap over its fields.
+    whatever the env or batch size: another batch size re-batches the trace instead of tracing
+    MJX again, which saves less than a trace costs (docs/experiments.md). The model is an
+    argument, not a closure: Brax's domain randomisation calls them under a vmap over its fields.
     """
     if config not in _PROGRAMS:
         _PROGRAMS[config] = (jax.jit(_settled), jax.jit(lambda m, d, a: _advance(rules, m, d, a)))

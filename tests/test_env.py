@@ -57,7 +57,7 @@ def test_a_step_from_a_settled_start_equals_one_from_a_full_forward(mjx_env):
     np.testing.assert_allclose(
         jax.vmap(lambda d: env.rules.observation(d, jp))(full), jax.vmap(
             lambda d: env.rules.observation(d, jp))(settled), rtol=0, atol=1e-6)
-    actions = jp.full((N_ENVS, 8), 0.3, dtype=jp.float32)  # weak-typed, it would compile a step
+    actions = jp.full((N_ENVS, 8), 0.3, dtype=jp.float32)  # weak-typed ones compile the step again
     start = jax.jit(jax.vmap(env.state_of))
     after = [mjx_env["step"](start(d), actions) for d in (settled, full)]
     for a, b in zip(jax.tree.leaves(after[0]), jax.tree.leaves(after[1])):
