@@ -5,13 +5,15 @@ upstream fix is unreleased). `patch_brax()` provides it: the same result (a lead
 copy per device) that `jax.pmap`, which brax still uses, consumes. On a jax that still has the function nothing changes.
 
 It also swaps in `OnceCompiledEvaluator` for Brax's evaluator, whose evaluation program compiled
-twice (see there), and with `brax_ppo_on_every_process` lets several processes (jax.distributed)
-take the same steps between epochs.
+twice (see there) and, inside `first_evaluation_in_background`, leaves the epoch's compile
+waiting for nothing; with `brax_ppo_on_every_process` several processes (jax.distributed) take the
+same steps between epochs.
 """
 
 from __future__ import annotations
 
 import contextlib
+import threading
 import types
 
 import jax
@@ -36,6 +38,30 @@ def device_put_replicated(x, devices):
     # "i" is the axis name of brax's PPO pmap: the sharding's mesh carries it, and a mismatch
     # is a new input type.
     return jax.pmap(lambda tree: tree, axis_name="i", devices=devices)(stacked)
+
+
+class PendingEvaluation(dict):
+    """An evaluation running in a thread of its own. Brax hands it to progress_fn as it would
+    the metrics (it is an empty dict until then); result() waits for them."""
+
+    def __init__(self, evaluate):
+        super().__init__()
+        self._out: dict = {}
+        self._thread = threading.Thread(target=self._run, args=(evaluate,), daemon=True,
+                                        name="first-evaluation")
+        self._thread.start()
+
+    def _run(self, evaluate) -> None:
+        try:
+            self._out["metrics"] = evaluate()
+        except BaseException as err:  # raised again where the metrics are asked for
+            self._out["error"] = err
+
+    def result(self) -> dict:
+        self._thread.join()
+        if "error" in self._out:
+            raise self._out["error"]
+        return self._out["metrics"]
 
 
 def _once_compiled_evaluator():
@@ -81,8 +107,44 @@ def _once_compiled_evaluator():
             self._eval_state_to_donate = None
             self._generate_eval_unroll = lambda _unused_state, policy_params, key: (
                 types.SimpleNamespace(info={"eval_metrics": evaluate(policy_params, key)}))
+            self._evaluate = evaluate
+            self._pending: PendingEvaluation | None = None
+            self._in_background = _first_in_background
+
+        def run_evaluation(self, policy_params, training_metrics, aggregate_episodes=True):
+            """Brax's; the first one as a PendingEvaluation where this evaluator was made inside
+            first_evaluation_in_background. Each call waits for the one before (its key split)."""
+            evaluate = super().run_evaluation
+            if self._in_background:
+                self._in_background = False
+                # Traced here, before the epoch is: their traces of the env's step are then one
+                # (env.py), and the thread finds this one in JAX's caches.
+                self._evaluate.lower(policy_params, self._key)
+                self._pending = PendingEvaluation(
+                    lambda: evaluate(policy_params, training_metrics, aggregate_episodes))
+                return self._pending
+            if self._pending is not None:
+                self._pending.result()
+                self._pending = None
+            return evaluate(policy_params, training_metrics, aggregate_episodes)
 
     return OnceCompiledEvaluator
+
+
+_first_in_background = False
+
+
+@contextlib.contextmanager
+def first_evaluation_in_background(enabled: bool = True):
+    """Evaluators made inside this block (Brax makes one per train()) run their first
+    evaluation, which Brax runs before the first epoch, in a thread of their own: its program
+    then compiles while the training epoch's does, instead of before it."""
+    global _first_in_background
+    before, _first_in_background = _first_in_background, enabled
+    try:
+        yield
+    finally:
+        _first_in_background = before
 
 
 def patch_brax() -> bool:

@@ -50,11 +50,19 @@ def _data_files(checkpoint: Path):
 
 
 def test_the_same_seed_on_cpu_trains_bit_identical_params(run, tmp_path):
-    training.train(tmp_path / "again", tiny_config(), show_progress=False)
+    # again with the first evaluation before the first epoch instead of beside it: the same run
+    training.train(tmp_path / "again", tiny_config(first_eval_in_background=False),
+                   show_progress=False)
     (first, _) = training.load_params(run)
     (again, _) = training.load_params(tmp_path / "again")
     for a, b in zip(jax.tree_util.tree_leaves(first), jax.tree_util.tree_leaves(again)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+    def evaluations(run_dir):
+        return [(r["step"], r["eval/episode_reward"]) for r in training.read_metrics(run_dir)
+                if r["kind"] == "eval"]
+    assert evaluations(run) == evaluations(tmp_path / "again")
+    assert [step for step, _ in evaluations(run)] == [0, 80, 160]
 
 
 def test_every_checkpoint_carries_a_checksum_that_its_params_match(run):

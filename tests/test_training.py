@@ -387,7 +387,7 @@ def test_device_put_replicated_for_brax_on_this_jax():
     assert out["n"].dtype == np.int32 and not out["w"].weak_type
 
 
-def test_the_once_compiled_evaluator_measures_what_brax_s_does():
+def test_the_once_compiled_evaluator_measures_what_brax_s_does_also_in_the_background():
     from brax.envs.wrappers import training as brax_wrappers
     from brax.training import acting
     from brax.training.acme import running_statistics, specs
@@ -400,16 +400,27 @@ def test_the_once_compiled_evaluator_measures_what_brax_s_does():
     params = (running_statistics.init_state(specs.Array((env.observation_size,), np.float32)),
               nets.policy_network.init(jax.random.PRNGKey(0)))
     metrics = []
-    for evaluator_class in (acting.Evaluator, compat._once_compiled_evaluator()):
-        evaluator = evaluator_class(
-            env, lambda p: ppo_networks.make_inference_fn(nets)(p, deterministic=True),
-            num_eval_envs=2, episode_length=3, action_repeat=1, key=jax.random.PRNGKey(1))
-        metrics.append(evaluator.run_evaluation(params, {}))
-    brax_metrics, ours = metrics
-    assert brax_metrics.keys() == ours.keys()
-    for name in brax_metrics:
-        if not any(word in name for word in ("time", "sps")):
-            np.testing.assert_allclose(ours[name], brax_metrics[name], rtol=1e-6, err_msg=name)
+    ours = compat._once_compiled_evaluator()
+    for evaluator_class, in_background in ((acting.Evaluator, False), (ours, False), (ours, True)):
+        with compat.first_evaluation_in_background(in_background):
+            evaluator = evaluator_class(
+                env, lambda p: ppo_networks.make_inference_fn(nets)(p, deterministic=True),
+                num_eval_envs=2, episode_length=3, action_repeat=1, key=jax.random.PRNGKey(1))
+        first = evaluator.run_evaluation(params, {})
+        # in the background: a stand-in that Brax passes on, then the same metrics
+        assert isinstance(first, compat.PendingEvaluation) == in_background
+        metrics.append(first.result() if in_background else first)
+        if in_background:  # the second evaluation is Brax's again, after the first
+            second = evaluator.run_evaluation(params, {})
+            assert not isinstance(second, compat.PendingEvaluation)
+            assert second["eval/walltime"] > first.result()["eval/walltime"]
+    brax_metrics = metrics[0]
+    for mine in metrics[1:]:
+        assert brax_metrics.keys() == mine.keys()
+        for name in brax_metrics:
+            if not any(word in name for word in ("time", "sps")):
+                np.testing.assert_allclose(mine[name], brax_metrics[name], rtol=1e-6,
+                                           err_msg=name)
 
 
 def _cli(*args, cwd=ROOT):

@@ -91,6 +91,13 @@ class PPOConfig:
                                                 "every run)")
     log_every_steps: int = option(0, "with log_training_episodes: env steps between those logs "
                                      "(0: about 200 a run)")
+    # Brax evaluates before the first epoch: its program (a whole episode's scan) compiled
+    # before the epoch's could start, about 44 s of an H100 run's 154-171 s cold. Beside it, a
+    # tiny 2-core CPU run took 0.74-0.87 of the time (docs/experiments.md); the records and
+    # params are the same either way. Not yet measured on a GPU.
+    first_eval_in_background: bool = option(True, "run a leg's first evaluation in a thread of "
+                                                  "its own, its program compiling while the "
+                                                  "first epoch's does")
     # TF32 matmuls (JAX's default on Ampere/Hopper) are reported to break RL (playground#86).
     matmul_precision: str = option("highest", "jax_default_matmul_precision")
     devices: int | None = option(None, "GPUs of this host to spread the envs over (none: all)")

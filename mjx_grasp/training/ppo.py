@@ -213,12 +213,20 @@ class _Callbacks:
         self.wall_start = time.time()
         self.pending: RunStopped | None = None  # a failure met inside an epoch
         self.last_params = None
+        self.first_eval: tuple[int, compat.PendingEvaluation] | None = None
 
     def progress(self, step, metrics) -> None:
         """Brax calls this for training metrics from inside its jitted epoch (a host callback,
         where an exception would become an XLA runtime error), and for evaluations between
-        epochs. A failure found inside an epoch is kept for params() at the epoch's end."""
+        epochs. A failure found inside an epoch is kept for params() at the epoch's end. The
+        leg's first evaluation, if still running (compat.PendingEvaluation), is logged before
+        the next one."""
+        if isinstance(metrics, compat.PendingEvaluation):
+            self.first_eval = (step, metrics)
+            return
         kind = "eval" if any(k.startswith("eval/") for k in metrics) else "train"
+        if kind == "eval":
+            self.log_first_eval()
         if kind == "eval":  # between epochs, on every process: a collective is safe here
             metrics = processes.mean_of(metrics, "eval/")
         if self.pending is not None:
@@ -247,6 +255,14 @@ class _Callbacks:
         target = self.ppo.target_success
         if target is not None and success >= target and record["step"] > self.start_step:
             raise _TargetReached
+
+    def log_first_eval(self) -> None:
+        """Log the leg's first evaluation if it is still held (never inside an epoch: waiting
+        there for an evaluation that needs the device could wait forever)."""
+        if self.first_eval is not None:
+            step, pending = self.first_eval
+            self.first_eval = None
+            self.progress(step, pending.result())
 
     def params(self, step, make_policy, params) -> None:
         if self.pending is not None and not processes.several():
@@ -437,8 +453,10 @@ def _run_brax(ppo_train, arguments: dict[str, Any], calls: _Callbacks):
     stopped_early = interrupted = False
     failure: Diverged | RunStopped | None = None
     make_policy = params = None
+    # with training episodes logged from inside the epoch, they would precede it in the file
+    background = calls.ppo.first_eval_in_background and not calls.ppo.log_training_episodes
     try:
-        with compat.brax_ppo_on_every_process():
+        with compat.brax_ppo_on_every_process(), compat.first_evaluation_in_background(background):
             make_policy, params, _ = ppo_train.train(
                 progress_fn=calls.progress, policy_params_fn=calls.params, **arguments)
     except _TargetReached:
@@ -455,6 +473,11 @@ def _run_brax(ppo_train, arguments: dict[str, Any], calls: _Callbacks):
         failure = RunStopped(str(processes.lost(err)))
     finally:
         _stop_requested.clear()
+        if interrupted and not processes.several():  # stopped before its second evaluation
+            try:  # (with several processes its collective is not safe here)
+                calls.log_first_eval()
+            except (Diverged, RunStopped) as err:
+                failure = err
         calls.timer.active = False
         calls.logger.close()
     return make_policy, params, stopped_early, interrupted, failure
