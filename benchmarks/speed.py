@@ -18,9 +18,9 @@
     the time of one evaluation.
 (c) also `train`: the training program's compile time on a first run (empty persistent cache) and
     on a second run from the cache the first one filled.
-    `compile`: (c) alone, for each of --variants (COMPILE_VARIANTS: environment changes such as
-    XLA flags), one after another on the same card, each into a cache of its own; with --cached
-    each also a second time from the cache it filled.
+    `compile`: (c) alone, for each of --variants (COMPILE_VARIANTS: changes such as XLA flags
+    or a PPO setting), one after another on the same card, each into a cache of its own; with
+    --cached each also a second time from the cache it filled.
 (d) `cpu`: the MJX env at 4 and 64 envs next to C MuJoCo's mj_step on the same scene, replaying
     the controls the twin applied to one episode under random actions (the same trajectory).
 (e) also `cpu`: CPU replay (CpuTwins + the shipped policy file, 1 episode and 64 side by side)
@@ -174,14 +174,17 @@ print("RESULT " + json.dumps({k: s.get(k) for k in ("compile_s", "wall_s", "trai
 """
 
 
-#: `compile --variants`: what each changes in a training run's environment (XLA_FLAGS are
-#: appended to the user's).
+#: `compile --variants`: what each changes in a training run: its environment ("env"; XLA_FLAGS
+#: are appended to the user's) or its PPO config ("ppo").
 COMPILE_VARIANTS = {
     "default": {},
     # JAX also keeps XLA's kernel cache (kernels shared between programs compile once) and
     # autotuning results beside its own, and XLA splits LLVM modules to compile them in parallel
-    "xla_caches": {"JAX_PERSISTENT_CACHE_ENABLE_XLA_CACHES": "all"},
-    "autotune_off": {"XLA_FLAGS": "--xla_gpu_autotune_level=0"},
+    "xla_caches": {"env": {"JAX_PERSISTENT_CACHE_ENABLE_XLA_CACHES": "all"}},
+    "autotune_off": {"env": {"XLA_FLAGS": "--xla_gpu_autotune_level=0"}},
+    # the first evaluation and its compile before the first epoch's, not beside it; compile_s
+    # sums every program's compile, so the runs' wall_s is what tells the two apart
+    "first_eval_before": {"ppo": {"first_eval_in_background": False}},
 }
 
 
@@ -267,18 +270,19 @@ def compile_variants(names: list[str], cached: bool, iterations: int, timeout: f
     with tempfile.TemporaryDirectory() as tmp:
         logs = logs or Path(tmp)
         for name in names:
-            cache = Path(tmp) / f"cache-{name}"
+            cache, variant = Path(tmp) / f"cache-{name}", COMPILE_VARIANTS[name]
             for leg in ("first", "cached")[:2 if cached else 1]:
                 try:
-                    r = run_training(Path(tmp) / f"{name}-{leg}", cache, changes, timeout,
+                    r = run_training(Path(tmp) / f"{name}-{leg}", cache,
+                                     {**changes, **variant.get("ppo", {})}, timeout,
                                      log=logs / f"compile-{name}-{leg}.log",
-                                     env_changes=COMPILE_VARIANTS[name])
+                                     env_changes=variant.get("env"))
                 except (RuntimeError, subprocess.TimeoutExpired) as err:
                     yield {"part": "compile_variant", "variant": name, "leg": leg,
                            "error": str(err)[-300:]}
                     break
                 yield {"part": "compile_variant", "variant": name, "leg": leg,
-                       "env": COMPILE_VARIANTS[name], "compile_s": round(r["compile_s"], 1),
+                       "changes": variant, "compile_s": round(r["compile_s"], 1),
                        "stages": r["compile_stages"], "wall_s": round(r["wall_s"], 1),
                        "train_steps_per_s": round(r["train_steps_per_s"]),
                        "programs": r["compiled"]}
@@ -463,7 +467,8 @@ def markdown(meta: dict, rows: list[dict]) -> str:
         elif r["part"] == "compile_variant":
             stages = ", ".join(f"{STAGE_NAMES.get(k, k)} {v:.1f}" for k, v in r["stages"].items())
             lines.append(f"- Compile, {r['variant']} ({r['leg']} run): {r['compile_s']} s "
-                         f"({stages}); then {r['train_steps_per_s']:,} training steps/s")
+                         f"({stages}); the run {r['wall_s']} s in all; then "
+                         f"{r['train_steps_per_s']:,} training steps/s")
         elif r["part"] == "compile":
             lines.append(f"- Training program compile: {r['first_run_compile_s']} s on a first "
                          f"run, {r['cached_compile_s']} s from the persistent cache")
