@@ -30,13 +30,13 @@ def cache(tmp_path_factory):
     return tmp_path_factory.mktemp("jax-cache")
 
 
-def start(run_dir, cache, steps: int, resume: bool = False):
+def start(run_dir, cache, steps: int, resume: bool = False, extra: tuple = ()):
     port = free_port()
     env = {**os.environ, "MJX_GRASP_COMPILE_CACHE": str(cache)}
     # evaluations every 40 steps, whatever the budget: every run's epoch is the same program
     evals = ["--num_evals", str(max(1, steps // 40))]
     run = (["--resume", str(run_dir), "--no-progress"] if resume
-           else ["--run-dir", str(run_dir), *TINY, *evals])
+           else ["--run-dir", str(run_dir), *TINY, *evals, *extra])
     return [subprocess.Popen(
         [sys.executable, "train.py", *run, "--num_timesteps", str(steps),
          "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(i)],
@@ -96,9 +96,10 @@ def test_a_killed_process_ends_the_other_with_one_line(tmp_path, cache):
     """Process 1 is killed once process 0 has made its first evaluation; process 0 then waits on
     it in training's first collective. (Process 0 reads the programs the test above cached;
     process 1 compiles its own, as JAX writes the cache from process 0 only, so killing it this
-    early spares most of that compile.)"""
+    early spares most of that compile. The first evaluation runs before the first epoch here:
+    beside it, it would be logged only after process 1 had compiled everything.)"""
     run_dir = tmp_path / "run"
-    procs = start(run_dir, cache, 4000)
+    procs = start(run_dir, cache, 4000, extra=("--first_eval_in_background", "false"))
     deadline = time.time() + LIMIT_S
     while not _evaluated(run_dir) and time.time() < deadline:
         if any(p.poll() is not None for p in procs):
