@@ -94,7 +94,8 @@ class PPOConfig:
     # Brax evaluates before the first epoch: its program (a whole episode's scan) compiled
     # before the epoch's could start, about 44 s of an H100 run's 154-171 s cold. Beside it, a
     # tiny 2-core CPU run took 0.74-0.87 of the time (docs/experiments.md); the records and
-    # params are the same either way. Not yet measured on a GPU.
+    # params are the same either way, but that evaluation is logged (and timed) once the first
+    # epoch ends, and compile_s sums compiles that overlap. Not yet measured on a GPU.
     first_eval_in_background: bool = option(True, "run a leg's first evaluation in a thread of "
                                                   "its own, its program compiling while the "
                                                   "first epoch's does")
