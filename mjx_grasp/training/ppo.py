@@ -225,9 +225,8 @@ class _Callbacks:
             self.first_eval = (step, metrics)
             return
         kind = "eval" if any(k.startswith("eval/") for k in metrics) else "train"
-        if kind == "eval":
-            self.log_first_eval()
         if kind == "eval":  # between epochs, on every process: a collective is safe here
+            self.log_first_eval()
             metrics = processes.mean_of(metrics, "eval/")
         if self.pending is not None:
             return
