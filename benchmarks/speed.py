@@ -4,7 +4,7 @@
   python benchmarks/speed.py train                                  # (b) and (c)
   python benchmarks/speed.py unrolls                                # (b)'s env half alone
   python benchmarks/speed.py cpu                                    # (d) and (e), on a CPU
-  python benchmarks/speed.py compile --variants default autotune_off  # (c) under XLA settings
+  python benchmarks/speed.py compile --variants default autotune_off  # (c) under other settings
   python benchmarks/speed.py env cpu --out DIR                      # several parts, one report
 
 (a) `env`: jit(vmap(step)) under random actions, run as one scan of --steps policy steps, for the
