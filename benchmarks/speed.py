@@ -4,7 +4,7 @@
   python benchmarks/speed.py train                                  # (b) and (c)
   python benchmarks/speed.py unrolls                                # (b)'s env half alone
   python benchmarks/speed.py cpu                                    # (d) and (e), on a CPU
-  python benchmarks/speed.py compile --variants default autotune_off  # (c) under other settings
+  python benchmarks/speed.py compile --variants default xla_defaults  # (c) under other settings
   python benchmarks/speed.py env cpu --out DIR                      # several parts, one report
 
 (a) `env`: jit(vmap(step)) under random actions, run as one scan of --steps policy steps, for the
@@ -182,6 +182,10 @@ COMPILE_VARIANTS = {
     # autotuning results beside its own, and XLA splits LLVM modules to compile them in parallel
     "xla_caches": {"env": {"JAX_PERSISTENT_CACHE_ENABLE_XLA_CACHES": "all"}},
     "autotune_off": {"env": {"XLA_FLAGS": "--xla_gpu_autotune_level=0"}},
+    # XLA's own values of the flags that the trainer sets on a GPU (mjx_grasp.xla.GPU_FLAGS):
+    # Triton GEMM fusions, one LLVM module a program
+    "xla_defaults": {"env": {"XLA_FLAGS": "--xla_gpu_enable_triton_gemm=true "
+                                          "--xla_gpu_force_compilation_parallelism=0"}},
     # the first evaluation and its compile before the first epoch's, not beside it; compile_s
     # sums every program's compile, so the runs' wall_s is what tells the two apart
     "first_eval_before": {"ppo": {"first_eval_in_background": False}},

@@ -123,14 +123,26 @@ class PandaLift(Env):
         Contacts and the contact sensors (finger touches) read 0 until that first step."""
         return self._settled(self.mjx_model, data)
 
+    def at_rest(self, qpos: jax.Array, choice: jax.Array | int = 0
+                ) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """(qpos, qvel, userdata) of an episode starting at rest in configuration `qpos` with
+        object `choice` in play, episode memory initialised; `data_at` makes its MJX data."""
+        start_z = qpos[self.ids.object_qpos_adr + 7 * choice + 2]
+        return (qpos, jp.zeros(self.mjx_model.nv, dtype=jp.float32),
+                self.rules.initial_userdata(start_z, choice, jp))
+
     def reset_data(self, qpos: jax.Array, choice: jax.Array | int = 0) -> mjx.Data:
         """MJX data at rest in configuration `qpos` with object `choice` in play, episode memory
         initialised, `settled`."""
-        start_z = qpos[self.ids.object_qpos_adr + 7 * choice + 2]
-        return self.data_at(qpos, jp.zeros(self.mjx_model.nv, dtype=jp.float32),
-                            self.rules.initial_userdata(start_z, choice, jp))
+        return self.data_at(*self.at_rest(qpos, choice))
 
     def reset(self, rng: jax.Array) -> State:
+        return self.state_of(self.data_at(*self.start(rng)))
+
+    def start(self, rng: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """The task's start drawn from `rng` as (qpos, qvel, userdata), before `data_at`: a
+        wrapper that picks among starts settles only the one it keeps (each `settled` is MJX
+        code that every program resetting envs compiles)."""
         k_joint, k_obj, k_yaw, k_choice = jax.random.split(rng, 4)
         choice = jax.random.randint(k_choice, (), 0, len(self.ids.object_bodies))
         qpos = self.rules.initial_qpos(
@@ -142,7 +154,7 @@ class PandaLift(Env):
             # each object's rest pose: its own file's, or a randomised model's (mjx_grasp.domain)
             jp.reshape(self.mjx_model.qpos0[self.ids.object_qpos_adr:], (-1, 7)),
         )
-        return self.state_of(self.reset_data(qpos, choice))
+        return self.at_rest(qpos, choice)
 
     def data_at(self, qpos: jax.Array, qvel: jax.Array, userdata: jax.Array) -> mjx.Data:
         """MJX data at a given simulator state and episode memory (e.g. from the CPU twin),

@@ -17,10 +17,11 @@ from mjx_grasp import xla
 
 def configure(mjx: bool = True) -> None:
     """MUJOCO_GL=egl unless set (mujoco picks its OpenGL backend at import; EGL renders offscreen
-    without a display), XLA's CPU flag for MJX (mjx_grasp.xla), and with `mjx` (where JAX is
-    installed) mujoco.mjx imported quietly."""
+    without a display), XLA's CPU flag for MJX or its GPU compile flags (mjx_grasp.xla), and with
+    `mjx` (where JAX is installed) mujoco.mjx imported quietly."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     xla.configure_for_cpu()
+    xla.configure_for_gpu()
     if mjx:
         import_mjx_quietly()
 

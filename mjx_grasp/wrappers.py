@@ -53,12 +53,15 @@ class StartStates(Wrapper):
         self.fraction = fraction
 
     def reset(self, rng: jax.Array) -> State:
-        state = self.env.reset(rng)
+        task_start = self.env.start(rng)
         k_use, k_pick = jax.random.split(jax.random.fold_in(rng, 2))
         i = jax.random.randint(k_pick, (), 0, self.qpos.shape[0])
-        other = self.env.state_of(self.env.data_at(self.qpos[i], self.qvel[i], self.userdata[i]))
+        given = (self.qpos[i], self.qvel[i], self.userdata[i])
         use = jax.random.uniform(k_use) < self.fraction
-        return jax.tree.map(lambda a, b: jp.where(use, a, b), other, state)
+        # picked before data_at, so that one start is settled, not both: the reset program
+        # compiled in 4 s instead of 12 s on a CPU (docs/experiments.md)
+        picked = jax.tree.map(lambda a, b: jp.where(use, a, b), given, task_start)
+        return self.env.state_of(self.env.data_at(*picked))
 
 
 def training_wrap_fn(train_env: Env, stagger: bool,

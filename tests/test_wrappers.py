@@ -69,3 +69,24 @@ def test_off_and_for_evaluation_envs_all_episodes_run_in_step():
         dones = episode_ends(wrapped, 2 * EPISODE_LENGTH)
         assert dones[EPISODE_LENGTH - 1].all() and dones[2 * EPISODE_LENGTH - 1].all()
         assert dones.sum() == 2 * NUM_ENVS
+
+
+def test_start_states_start_a_fraction_of_episodes_settled_at_the_given_states(mjx_env):
+    from mjx_grasp.wrappers import StartStates
+
+    env = mjx_env["env"]
+    keys = jax.random.split(jax.random.PRNGKey(0), 32)
+    qpos, qvel, userdata = jax.vmap(env.start)(jax.random.split(jax.random.PRNGKey(1), 3))
+    qvel = qvel + 0.1 * jp.arange(1, 4)[:, None]  # moving, each its own speed: told apart
+    states = jax.jit(jax.vmap(StartStates(env, qpos, qvel, userdata, fraction=0.5).reset))(keys)
+    own = mjx_env["reset"](keys)
+    given = jax.jit(jax.vmap(lambda q, v, u: env.state_of(env.data_at(q, v, u))))(
+        qpos, qvel, userdata)
+    which = np.rint(np.asarray(states.pipeline_state.qvel[:, 0]) / 0.1).astype(int) - 1
+    assert 0 < (which >= 0).sum() < len(keys)  # both kinds among 32 envs
+    for i, j in enumerate(which):
+        expected = own if j < 0 else jax.tree.map(lambda x: x[j:j + 1], given)
+        k = i if j < 0 else 0
+        np.testing.assert_allclose(states.obs[i], expected.obs[k], atol=1e-6)
+        np.testing.assert_array_equal(states.pipeline_state.qpos[i],
+                                      expected.pipeline_state.qpos[k])

@@ -1,4 +1,5 @@
-"""The CPU XLA flag is added to the user's flags, never replacing them, and only on CPU."""
+"""XLA flags: the CPU flag and the GPU compile flags are added to the user's flags, never replacing
+them, each on its own platform only."""
 
 from mjx_grasp import xla
 
@@ -24,3 +25,17 @@ def test_users_own_choice_and_gpu_runs_are_left_alone(monkeypatch):
     monkeypatch.setenv("JAX_PLATFORMS", "cuda")
     assert not xla.configure_for_cpu()
     assert os.environ["XLA_FLAGS"] == ""
+
+
+def test_gpu_compile_flags_are_added_on_a_gpu_only_and_never_over_the_users(monkeypatch):
+    import os
+
+    monkeypatch.setenv("JAX_PLATFORMS", "cuda")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_enable_triton_gemm=true")
+    added = xla.configure_for_gpu()
+    assert added == [f"--xla_gpu_force_compilation_parallelism={min(16, os.cpu_count() or 1)}"]
+    assert os.environ["XLA_FLAGS"] == "--xla_gpu_enable_triton_gemm=true " + added[0]
+    assert xla.configure_for_gpu() == []  # idempotent
+    monkeypatch.setenv("JAX_PLATFORMS", "cpu")
+    monkeypatch.setenv("XLA_FLAGS", "")
+    assert xla.configure_for_gpu() == [] and os.environ["XLA_FLAGS"] == ""
