@@ -59,7 +59,7 @@ class StartStates(Wrapper):
         given = (self.qpos[i], self.qvel[i], self.userdata[i])
         use = jax.random.uniform(k_use) < self.fraction
         # picked before data_at, so that one start is settled, not both: the reset program
-        # compiled in 4 s instead of 12 s on a CPU (docs/experiments.md)
+        # compiled in 6-8 s instead of 12 s on a CPU (docs/experiments.md)
         picked = jax.tree.map(lambda a, b: jp.where(use, a, b), given, task_start)
         return self.env.state_of(self.env.data_at(*picked))
 
