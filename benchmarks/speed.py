@@ -422,7 +422,8 @@ def machine() -> dict:
     device = jax.devices()[0]
     return {"date": datetime.date.today().isoformat(), "device": str(device.device_kind),
             "platform": device.platform, "jax": jax.__version__, "mujoco": mujoco.__version__,
-            "python": platform.python_version(), "cpu_count": os.cpu_count()}
+            "python": platform.python_version(), "cpu_count": os.cpu_count(),
+            "xla_flags": os.environ.get("XLA_FLAGS", "")}
 
 
 #: JAX's compile-stage events (mjx_grasp.training.progress.CompileTimer) as the table names them.

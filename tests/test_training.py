@@ -63,6 +63,7 @@ def test_training_runs_and_writes_its_outputs(tiny_run):
     saved = json.loads((run_dir / "config.json").read_text())
     assert saved["ppo"]["num_envs"] == 4 and saved["task"]["episode_length"] == 20
     assert saved["ppo"]["policy_hidden_layer_sizes"] == [64, 64]
+    assert "--xla_cpu_use_fusion_emitters=false" in saved["xla_flags"]  # what XLA compiled with
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["compile_s"] > 0 and summary["train_steps_per_s"] > 0
     if sys.platform == "linux":

@@ -179,7 +179,9 @@ def _write_config(run_dir: Path, config: RunConfig, start_step: int, restore: Pa
             "start_step": start_step, "restored_from": str(restore) if restore else None,
             "resumed": resume, "jax": jax.__version__,
             "devices": [str(d.device_kind) for d in devices], "platform": devices[0].platform,
-            "processes": jax.process_count()}
+            "processes": jax.process_count(),
+            # what XLA compiled with: the user's flags and the ones mjx_grasp.xla added
+            "xla_flags": os.environ.get("XLA_FLAGS", "")}
     text = json.dumps(meta, indent=2, sort_keys=True)
     if not lead:  # the first process writes the run's files
         return meta
