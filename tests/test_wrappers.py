@@ -85,8 +85,7 @@ def test_start_states_start_a_fraction_of_episodes_settled_at_the_given_states(m
     which = np.rint(np.asarray(states.pipeline_state.qvel[:, 0]) / 0.1).astype(int) - 1
     assert 0 < (which >= 0).sum() < len(keys)  # both kinds among 32 envs
     for i, j in enumerate(which):
-        expected = own if j < 0 else jax.tree.map(lambda x: x[j:j + 1], given)
-        k = i if j < 0 else 0
+        expected, k = (own, i) if j < 0 else (given, j)
         np.testing.assert_allclose(states.obs[i], expected.obs[k], atol=1e-6)
         np.testing.assert_array_equal(states.pipeline_state.qpos[i],
                                       expected.pipeline_state.qpos[k])

@@ -95,7 +95,8 @@ class PPOConfig:
     # before the epoch's could start, about 44 s of an H100 run's 154-171 s cold. Beside it, a
     # tiny 2-core CPU run took 0.74-0.87 of the time (docs/experiments.md); the records and
     # params are the same either way, but that evaluation is logged (and timed) once the first
-    # epoch ends, and compile_s sums compiles that overlap. Not yet measured on a GPU.
+    # epoch ends, and compile_s sums compiles that overlap. On an H200 its compile ran within
+    # the epoch's (XLA's timers of a cold run), not timed against the switch off.
     first_eval_in_background: bool = option(True, "run a leg's first evaluation in a thread of "
                                                   "its own, its program compiling while the "
                                                   "first epoch's does")
