@@ -93,16 +93,19 @@ def _once_compiled_evaluator():
                                                   key, unroll_length=episode_length // action_repeat)
                 return final.info["eval_metrics"]  # all that run_evaluation reads
 
-            # Under a one-device pmap over the epoch's axis name "i", with the envs' first state
-            # an input as the epoch's states are, the env's step has the types it has in Brax's
-            # one-device training pmap, and its trace made there is reused (env.py).
-            on_one_device = jax.pmap(unroll, axis_name="i", devices=jax.local_devices()[:1])
+            # Under one-device pmaps over the epoch's axis name "i", with the envs' first state
+            # an input as the epoch's states are, the env's start and step have the types they
+            # have in Brax's one-device training reset and epoch (pmaps too), and their traces
+            # made there are reused (env.py).
+            one = jax.local_devices()[:1]
+            reset_on_one_device = jax.pmap(eval_env.reset, axis_name="i", devices=one)
+            on_one_device = jax.pmap(unroll, axis_name="i", devices=one)
 
             @jax.jit
             def evaluate(policy_params, key):
-                first = eval_env.reset(jax.random.split(key, num_eval_envs))
-                blocks = jax.tree.map(lambda x: x[None], (policy_params, key, first))
-                return jax.tree.map(lambda x: x[0], on_one_device(*blocks))
+                first = reset_on_one_device(jax.random.split(key, num_eval_envs)[None])
+                blocks = jax.tree.map(lambda x: x[None], (policy_params, key))
+                return jax.tree.map(lambda x: x[0], on_one_device(*blocks, first))
 
             self._eval_state_to_donate = None
             self._generate_eval_unroll = lambda _unused_state, policy_params, key: (

@@ -146,17 +146,38 @@ def test_start_noise_stays_within_its_bounds():
     assert max(moved) > 0.05  # the noise is really drawn
 
 
-def test_envs_of_one_config_trace_their_step_once_per_context(monkeypatch):
-    # Tracing MJX's step takes seconds. Envs of one config share a jitted step, so the training
-    # epoch and the evaluator (two envs, two batch sizes) trace it once; the evaluator runs under
-    # a one-device pmap over the epoch's axis name (compat.py) to share the epoch's context too.
+def test_envs_of_one_config_trace_their_start_and_step_once_per_context(monkeypatch):
+    # Tracing MJX takes seconds. Envs of one config share a jitted start (`settled`) and step, so
+    # that the training reset, the training epoch and the evaluator (two envs, two batch sizes)
+    # trace each once: the evaluator's reset and unroll run under one-device pmaps over the
+    # epoch's axis name (compat.py), as Brax's reset (use_pmap_on_reset) and epoch do.
+    from brax.envs.wrappers import training as brax_training
+
+    from mjx_grasp import compat
     from mjx_grasp import env as env_module
 
-    traced = []
-    advance = env_module._advance
+    traced, starts = [], []
+    advance, settled = env_module._advance, env_module._settled
     monkeypatch.setattr(env_module, "_advance", lambda *a: (traced.append(1), advance(*a))[1])
+    monkeypatch.setattr(env_module, "_settled", lambda *a: (starts.append(1), settled(*a))[1])
     monkeypatch.setattr(env_module, "_PROGRAMS", {})
     first, second = mjx_grasp.PandaLift(), mjx_grasp.PandaLift()
+    one = jax.local_devices()[:1]
+    # Brax's training reset, traced as ppo.train calls it, nothing compiled
+    reset = jax.pmap(brax_training.wrap(first, episode_length=4).reset, axis_name="i", devices=one)
+    jax.eval_shape(reset, jax.ShapeDtypeStruct((1, 3, 2), jp.uint32))
+    assert (len(starts), len(traced)) == (1, 0)
+
+    def policy(obs, key):  # actions computed from the observation, as a network's are
+        return jp.tanh(obs[..., :8]), {}
+
+    # the trainer's evaluator (compat.py), traced as run_evaluation calls it
+    evaluator = compat._once_compiled_evaluator()(
+        brax_training.wrap(second, episode_length=4), lambda params: policy, num_eval_envs=2,
+        episode_length=4, action_repeat=1, key=jax.random.PRNGKey(0))
+    jax.eval_shape(lambda key: evaluator._generate_eval_unroll(None, {}, key).info,
+                   jax.random.PRNGKey(1))
+    assert (len(starts), len(traced)) == (1, 1)  # the reset's start reused
 
     def abstract(env, *batch):  # state and action shapes of `batch` envs, nothing computed
         reset = env.reset
@@ -165,24 +186,10 @@ def test_envs_of_one_config_trace_their_step_once_per_context(monkeypatch):
         return (jax.eval_shape(reset, jax.ShapeDtypeStruct((*batch, 2), jp.uint32)),
                 jax.ShapeDtypeStruct((*batch, 8), jp.float32))
 
-    jax.jit(jax.vmap(first.step)).trace(*abstract(first, 3))
-    jax.jit(jax.vmap(second.step)).trace(*abstract(second, 5))
-    assert len(traced) == 1
-    one = jax.local_devices()[:1]
     epoch = jax.pmap(jax.vmap(first.step), axis_name="i", devices=one)  # as Brax's epoch
     epoch.lower(*abstract(first, 1, 3))
+    assert len(traced) == 1  # the evaluator's step reused
+    jax.jit(jax.vmap(first.step)).trace(*abstract(first, 3))
     assert len(traced) == 2  # a new context
-    # the trainer's evaluator (compat.py), traced as run_evaluation calls it, nothing compiled
-    from brax.envs.wrappers import training as brax_training
-
-    from mjx_grasp import compat
-
-    def policy(obs, key):  # actions computed from the observation, as a network's are
-        return jp.tanh(obs[..., :8]), {}
-
-    evaluator = compat._once_compiled_evaluator()(
-        brax_training.wrap(second, episode_length=4), lambda params: policy, num_eval_envs=2,
-        episode_length=4, action_repeat=1, key=jax.random.PRNGKey(0))
-    jax.eval_shape(lambda key: evaluator._generate_eval_unroll(None, {}, key).info,
-                   jax.random.PRNGKey(1))
-    assert len(traced) == 2
+    jax.jit(jax.vmap(second.step)).trace(*abstract(second, 5))
+    assert len(traced) == 2  # the other env's, at another batch size
